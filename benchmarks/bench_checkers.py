@@ -24,7 +24,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from ltlsafe.verify import DTMC, check
+from ltlsafe.verify import DTMC, check, prism_files
 from ltlsafe.verify.backends import storm as storm_backend
 from ltlsafe.verify.check import resolve_all
 
@@ -67,7 +67,7 @@ def text_route(d: DTMC) -> tuple[float, float, float, float]:
     with tempfile.TemporaryDirectory() as tmp:
         pm = os.path.join(tmp, "chain.pm")
         t0 = time.perf_counter()
-        d.write_prism_language(pm)
+        prism_files.write_prism_language(d, pm)
         t1 = time.perf_counter()
         program = stormpy.parse_prism_program(pm)
         model = stormpy.build_model(program)
@@ -135,9 +135,9 @@ def explicit_io(n: int) -> None:
     d = random_chain(n, seed=2)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        files = d.write_prism_explicit(os.path.join(tmp, "m"))
+        files = prism_files.write_prism_explicit(d, os.path.join(tmp, "m"))
         t1 = time.perf_counter()
-        back = DTMC.from_prism_explicit(files.tra, files.lab, files.srew)
+        back = prism_files.read_prism_explicit(files.tra, files.lab, files.srew)
         t2 = time.perf_counter()
     assert back.equals(d)
     print(

@@ -167,7 +167,7 @@ def part_overhead(root: Path, timesteps: int, repeats: int) -> dict[str, Any]:
 
 
 def _t_ci(values: list[float]) -> str:
-    from ltlsafe.verify.stats import mean_ci
+    from ltlsafe.stats import mean_ci
 
     est = mean_ci(values)
     if len(values) < 2:

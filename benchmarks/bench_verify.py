@@ -32,7 +32,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 def serving_like_trajectories(n_steps: int, episode_len: int = 200, seed: int = 0) -> pd.DataFrame:
     """Serving-shaped steps: 3 robots on a 0.5 grid (random walks), 13 seat flags, 3 actions."""
-    from ltlsafe.verify.trajectories import normalize_trajectories
+    from ltlsafe.rundir.trajectories import normalize_trajectories
 
     rng = np.random.default_rng(seed)
     n_ep = n_steps // episode_len

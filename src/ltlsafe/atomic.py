@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import tempfile
 from collections.abc import Iterator
@@ -52,10 +53,16 @@ def write_json(path: str | os.PathLike[str], obj: Any) -> None:
 
     JSON has no infinity; ``float('inf')`` becomes ``"inf"`` so files stay standard JSON.
     """
-    write_text(path, json.dumps(_json_safe(obj), indent=2, sort_keys=False) + "\n")
+    write_text(path, json.dumps(json_safe(obj), indent=2, sort_keys=False) + "\n")
 
 
-def _json_safe(obj: Any) -> Any:
+# The one inf/nan codec: ``json_safe`` writes non-finite floats as strings, ``json_restore``
+# (and ``json_number`` for one value) reads them back; every reader of the files uses these.
+_NON_FINITE = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
+
+
+def json_safe(obj: Any) -> Any:
+    """``obj`` with non-finite floats as ``"inf"``/``"-inf"``/``"nan"`` and numpy scalars as Python."""
     if isinstance(obj, float):
         if obj != obj:
             return "nan"
@@ -63,9 +70,25 @@ def _json_safe(obj: Any) -> Any:
             return "inf" if obj > 0 else "-inf"
         return obj
     if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
+        return {str(k): json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
+        return [json_safe(v) for v in obj]
     if hasattr(obj, "item") and callable(obj.item):  # numpy scalars
-        return _json_safe(obj.item())
+        return json_safe(obj.item())
     return obj
+
+
+def json_number(value: Any) -> Any:
+    """A value read from JSON with ``"inf"``/``"-inf"``/``"nan"`` turned back into floats."""
+    if isinstance(value, str):
+        return _NON_FINITE.get(value, value)
+    return value
+
+
+def json_restore(obj: Any) -> Any:
+    """The inverse of :func:`json_safe` on a parsed JSON document (recursively)."""
+    if isinstance(obj, dict):
+        return {k: json_restore(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [json_restore(v) for v in obj]
+    return json_number(obj)

@@ -224,3 +224,87 @@ def check_vector_env_autoreset(env: Any, steps: int = 400, seed: int = 0) -> Non
         _same("observation", obs, r_obs, f"at step {t}")
     if not saw_done:
         _fail(f"no episode finished within {steps} steps; raise steps to test the autoreset")
+
+
+#: The DTMC reward structures of :func:`synthetic_random_walk` (an environment profile's
+#: ``rewards`` would say the same), its safety label and its Monte Carlo events.
+SYNTHETIC_REWARDS = {
+    "collisions": "label:collision",
+    "battery": "battery_used",
+    "radiation": "radiation",
+}
+SYNTHETIC_SAFETY_LABELS = ("collision",)
+SYNTHETIC_EVENTS = {"no_collision": ("never", "label:collision")}
+
+
+def synthetic_random_walk(
+    n_episodes: int = 20,
+    *,
+    length: int = 5,
+    max_steps: int = 30,
+    p_right: float = 0.6,
+    p_collision: float = 0.1,
+    obs_noise: bool = False,
+    seed: int = 0,
+) -> Any:
+    """A tiny scripted random walk written in the trajectory schema (tests, benchmarks, docs).
+
+    A walker starts at position 0 on ``0 … length`` and moves right with probability
+    ``p_right`` (action 1), else left (action 0, clipped at 0); reaching ``length`` terminates
+    the episode, ``max_steps`` steps truncate it. The observation is ``(position, status)``
+    where ``status`` is always 0, or continuous noise when ``obs_noise`` (so that every step is
+    a distinct observation). ``label:collision`` is true with probability ``p_collision`` per
+    step; ``cost`` counts it (monitor of ``G !collision``: state 0 while safe, 1 after a
+    violation); ``battery_used`` is 0.1 per move, ``radiation`` the position / 10.
+
+    Returns:
+        A DataFrame following the schema (``validate_trajectories`` accepts it).
+    """
+    import pandas as pd
+
+    from ltlsafe.rundir.trajectories import normalize_trajectories
+
+    rng = np.random.default_rng(seed)
+    pos = np.zeros(n_episodes, dtype=np.int64)
+    alive = np.ones(n_episodes, dtype=bool)
+    violated = np.zeros(n_episodes, dtype=bool)
+    chunks: list[dict[str, np.ndarray]] = []
+    for t in range(max_steps):
+        idx = np.flatnonzero(alive)
+        if idx.size == 0:
+            break
+        p = pos[idx]
+        act = (rng.random(idx.size) < p_right).astype(np.int16)
+        new = np.maximum(p + np.where(act == 1, 1, -1), 0)
+        coll = rng.random(idx.size) < p_collision
+        violated[idx] |= coll
+        term = new >= length
+        trunc = ~term & (t == max_steps - 1)
+        status = rng.random(idx.size).astype(np.float32) if obs_noise else np.zeros(idx.size)
+        chunks.append(
+            {
+                "episode": idx,
+                "t": np.full(idx.size, t),
+                "obs_0": p.astype(np.float32),
+                "obs_1": status.astype(np.float32),
+                "action_0": act,
+                "reward": np.where(term, 1.0, 0.0) - coll * 0.5,
+                "env_reward": np.where(term, 1.0, 0.0),
+                "cost": coll.astype(np.float32),
+                "verdict": np.where(violated[idx], 2, 0).astype(np.int8),
+                "monitor_0": violated[idx].astype(np.int32),
+                "terminated": term,
+                "truncated": trunc,
+                "intervened": np.zeros(idx.size, dtype=bool),
+                "label:collision": coll,
+                "label:at_goal": term,
+                "battery_used": np.full(idx.size, 0.1),
+                "radiation": p / 10.0,
+            }
+        )
+        pos[idx] = new
+        alive[idx[term | trunc]] = False
+    cols = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
+    df = pd.DataFrame(cols)
+    df = df.sort_values(["episode", "t"], kind="stable").reset_index(drop=True)
+    return normalize_trajectories(df)

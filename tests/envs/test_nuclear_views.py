@@ -10,9 +10,9 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 from PIL import Image
 
 import ltlsafe.envs
-from ltlsafe.envs.nuclear.core import NuclearPlantCore
+from ltlsafe.envs.nuclear.core import NuclearPlantCore, episode_states
 from ltlsafe.envs.nuclear.parallel import NuclearPlantParallelEnv, parallel_env
-from ltlsafe.envs.nuclear.render import episode_states, render_state, save_gif, save_png
+from ltlsafe.envs.nuclear.render import render_state, save_gif, save_png
 from ltlsafe.envs.nuclear.vector import NuclearPlantVectorEnv
 from ltlsafe.errors import ConfigError
 from ltlsafe.testing import (

@@ -11,6 +11,7 @@ import pytest
 from ltlsafe.experiments.cell import flatten_summary, flatten_verify
 from ltlsafe.experiments.grid import expand
 from ltlsafe.experiments.sweep import run_sweep
+from ltlsafe.verify.pipeline import ChainReport, VerifyReport
 
 
 def test_flatten_summary_names_mc_columns() -> None:
@@ -40,20 +41,33 @@ def test_flatten_summary_names_mc_columns() -> None:
 
 
 def test_flatten_verify_reads_backends_sizes_and_intervals() -> None:
-    report = {
-        "trajectory": {
-            "dtmc": {"states": 10, "transitions": 14, "build_seconds": 0.01},
-            "values": {
-                "storm": {"steps": 12.0, "no_collision": 0.9, "radiation": "inf"},
-                "builtin": {"steps": 12.0000001},
-            },
-            "interval": {"bounds": {"steps": [10.0, 15.0]}},
+    trajectory = ChainReport(
+        dtmc={"states": 10, "transitions": 14, "build_seconds": 0.01},
+        values={
+            "storm": {"steps": 12.0, "no_collision": 0.9, "radiation": math.inf},
+            "builtin": {"steps": 12.0000001},
         },
-        "induced": {
-            "dtmc": {"states": 99, "transitions": 300},
-            "values": {"storm": {"exceed": 0.1}},
-        },
-    }
+        check_seconds={},
+        interval={"bounds": {"steps": [10.0, 15.0]}},
+    )
+    induced = ChainReport(
+        dtmc={"states": 99, "transitions": 300}, values={"storm": {"exceed": 0.1}}, check_seconds={}
+    )
+    report = VerifyReport(
+        run="r",
+        env="serving",
+        spec=None,
+        abstraction="exact",
+        backends=["storm", "builtin"],
+        horizon=200,
+        confidence=0.95,
+        properties={},
+        skipped={},
+        results={},
+        monte_carlo={},
+        trajectory=trajectory,
+        induced=induced,
+    )
     flat = flatten_verify(report)
     assert flat["dtmc_states"] == 10 and flat["dtmc_transitions"] == 14
     assert flat["dtmc_storm_steps"] == 12.0 and flat["dtmc_builtin_steps"] == 12.0000001

@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ltlsafe.envs import get_profile
 from ltlsafe.errors import ConfigError, LabelError
 from ltlsafe.logic import compile as compile_ltl
 from ltlsafe.safety.constraint import CostMonitor, check_atoms, check_mode
 from ltlsafe.safety.lagrangian import LagrangeMultiplier
-from ltlsafe.safety.penalty import DEFAULT_COEFFICIENTS, Penalty
+from ltlsafe.safety.penalty import Penalty
 
 
 def test_costs_equal_the_monitors_violations() -> None:
@@ -62,7 +63,7 @@ def test_penalty_changes_the_reward_exactly() -> None:
     np.testing.assert_array_equal(
         Penalty(0.01).shape(reward, cost), reward - 0.01 * cost.astype(np.float64)
     )
-    assert DEFAULT_COEFFICIENTS["nuclear"] == 0.01  # the paper's §5 value
+    assert get_profile("nuclear").penalty_coef == 0.01  # the paper's §5 value
     with pytest.raises(ConfigError, match="penalty_coef"):
         Penalty(-1.0)
 

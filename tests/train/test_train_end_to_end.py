@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from ltlsafe.cli import main
-from ltlsafe.verify.trajectories import read_trajectories, validate_trajectories
+from ltlsafe.rundir.trajectories import read_trajectories, validate_trajectories
 
 TINY = [
     "total_timesteps=512",

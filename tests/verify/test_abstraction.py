@@ -7,9 +7,9 @@ import pandas as pd
 import pytest
 
 from ltlsafe.errors import ConfigError, LtlsafeError
+from ltlsafe.testing import synthetic_random_walk
 from ltlsafe.verify import abstraction as abstraction_module
 from ltlsafe.verify.abstraction import factorize_rows, parse_abstraction
-from ltlsafe.verify.trajectories import synthetic_random_walk
 
 
 def _dict_codes(rows: list[tuple]) -> np.ndarray:

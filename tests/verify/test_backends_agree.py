@@ -19,7 +19,7 @@ import scipy.sparse as sp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ltlsafe.verify import DTMC, available_backends, check
+from ltlsafe.verify import DTMC, available_backends, check, prism_files
 from ltlsafe.verify.backends import prism as prism_backend
 from ltlsafe.verify.backends import storm as storm_backend
 from ltlsafe.verify.backends.prism import PrismError, PrismNotAvailable, parse_results
@@ -168,7 +168,7 @@ def test_prism_language_export_parses_in_stormpy_with_same_values(dtmc):
     props = ['P=? [F "done"]', 'P=? ["a" U<=3 "b"]', 'R{"steps"}=? [F "done"]', 'R{"r"}=? [C<=4]']
     with tempfile.TemporaryDirectory() as tmp:
         pm = os.path.join(tmp, "chain.pm")
-        d.write_prism_language(pm, os.path.join(tmp, "chain.props"), props)
+        prism_files.write_prism_language(d, pm, os.path.join(tmp, "chain.props"), props)
         program = stormpy.parse_prism_program(pm)
     model = stormpy.build_model(program)  # no properties given: every label and reward kept
     assert model.nr_states == d.restrict_reachable().n_states

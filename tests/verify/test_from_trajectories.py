@@ -8,14 +8,22 @@ import numpy as np
 import pytest
 
 from ltlsafe.errors import LtlsafeError
+from ltlsafe.testing import SYNTHETIC_REWARDS, SYNTHETIC_SAFETY_LABELS, synthetic_random_walk
 from ltlsafe.verify import check
-from ltlsafe.verify.from_trajectories import build_dtmc_from_trajectories, prism_label_name
-from ltlsafe.verify.trajectories import synthetic_random_walk
+from ltlsafe.verify.from_trajectories import build_dtmc_from_trajectories as build_any
+from ltlsafe.verify.from_trajectories import prism_label_name
 
 END = '("done" | "cut")'
 STEPS = f'R{{"steps"}}=? [F {END}]'
 BATTERY = f'R{{"battery"}}=? [F {END}]'
 COLLISIONS = f'R{{"collisions"}}=? [F {END}]'
+
+
+def build_dtmc_from_trajectories(df, abstraction="exact", **kw):
+    """The builder with the synthetic walk's reward structures and safety label."""
+    kw.setdefault("rewards", SYNTHETIC_REWARDS)
+    kw.setdefault("safety_labels", SYNTHETIC_SAFETY_LABELS)
+    return build_any(df, abstraction, **kw)
 
 
 def _walk(**kw):

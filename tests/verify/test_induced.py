@@ -7,6 +7,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from ltlsafe.envs.nuclear.profile import NUCLEAR
+from ltlsafe.stats import mean_ci, proportion_ci
 from ltlsafe.verify import check
 from ltlsafe.verify.induced import (
     InducedError,
@@ -14,7 +16,6 @@ from ltlsafe.verify.induced import (
     build_induced_dtmc,
     joint_action_index,
 )
-from ltlsafe.verify.stats import mean_ci, proportion_ci
 
 END = '("done" | "cut")'
 
@@ -79,7 +80,7 @@ def test_toy_model_matches_the_closed_form():
     def policy(obs):
         return np.tile([0.3, 0.7], (obs.shape[0], 1))
 
-    built = build_induced_dtmc(model, policy)
+    built = build_induced_dtmc(model, policy, rewards={"battery": "battery_used"})
     assert built.dtmc.n_states == 5
     steps, battery, p_end = check(
         built.dtmc,
@@ -161,7 +162,7 @@ def test_nuclear_induced_matches_monte_carlo():
 
     policy = _softmax_policy(0)
     k = 150
-    built = build_induced_dtmc(NuclearPlantModel(), policy)
+    built = build_induced_dtmc(NuclearPlantModel(), policy, rewards=NUCLEAR.rewards)
     assert built.dtmc.n_states > 1000
     values = check(
         built.dtmc,
@@ -202,8 +203,8 @@ def test_nuclear_fast_path_equals_per_action_path():
             return getattr(model, name)
 
     policy = _softmax_policy(3)
-    fast = build_induced_dtmc(model, policy)
-    slow = build_induced_dtmc(PerAction(), policy)
+    fast = build_induced_dtmc(model, policy, rewards=NUCLEAR.rewards)
+    slow = build_induced_dtmc(PerAction(), policy, rewards=NUCLEAR.rewards)
     assert fast.dtmc.n_states == slow.dtmc.n_states
     props = [f'R{{"battery"}}=? [F {END}]', 'P=? [F "exceed"]', f'R{{"steps"}}=? [F {END}]']
     np.testing.assert_allclose(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ltlsafe.verify import DTMC
+from ltlsafe.verify import DTMC, prism_files
 from ltlsafe.verify.mc_command import format_value, main
 
 
@@ -46,7 +46,7 @@ def test_mc_prints_inf(files, tmp_path, capsys):
 def test_mc_on_files_written_by_the_dtmc_writer(tmp_path, capsys):
     m = np.array([[0.0, 0.5, 0.5], [0, 0, 1], [0, 0, 1]])
     d = DTMC(m, [1, 0, 0], {"done": [0, 0, 1]}, {"steps": [1, 1, 0], "battery": [2, 0.5, 0]})
-    f = d.write_prism_explicit(tmp_path / "chain")
+    f = prism_files.write_prism_explicit(d, tmp_path / "chain")
     argv = ["--tra", str(f.tra), "--lab", str(f.lab)]
     for path in f.srew.values():
         argv += ["--srew", str(path)]

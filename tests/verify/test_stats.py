@@ -9,17 +9,12 @@ import pytest
 import scipy.sparse as sp
 
 from ltlsafe.errors import LtlsafeError
+from ltlsafe.stats import mean_ci, proportion_ci, wilson_interval
+from ltlsafe.testing import SYNTHETIC_EVENTS, SYNTHETIC_REWARDS, synthetic_random_walk
 from ltlsafe.verify import check
 from ltlsafe.verify.from_trajectories import build_dtmc_from_trajectories
-from ltlsafe.verify.stats import (
-    interval_bounds,
-    mean_ci,
-    monte_carlo_estimates,
-    proportion_ci,
-    transition_intervals,
-    wilson_interval,
-)
-from ltlsafe.verify.trajectories import synthetic_random_walk
+from ltlsafe.verify.intervals import interval_bounds, transition_intervals
+from ltlsafe.verify.monte_carlo import monte_carlo_estimates
 
 
 def test_wilson_coverage_is_near_nominal():
@@ -67,7 +62,7 @@ def test_proportion_ci_edges_and_errors():
 
 def test_monte_carlo_estimates():
     df = synthetic_random_walk(100, length=6, max_steps=25, seed=3)
-    est = monte_carlo_estimates(df, horizon=10)
+    est = monte_carlo_estimates(df, horizon=10, rewards=SYNTHETIC_REWARDS, events=SYNTHETIC_EVENTS)
     lengths = df.groupby("episode").size()
     assert est["steps"].value == pytest.approx(lengths.mean())
     assert est["steps"].low < est["steps"].value < est["steps"].high
@@ -137,7 +132,7 @@ def test_initial_distribution_uncertainty_widens_the_bounds():
 
 
 def test_extreme_mix_is_a_fractional_knapsack():
-    from ltlsafe.verify.stats import _extreme_mix
+    from ltlsafe.verify.intervals import _extreme_mix
 
     values = np.array([1.0, 5.0, 3.0])
     low = np.array([0.1, 0.1, 0.1])

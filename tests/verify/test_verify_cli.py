@@ -9,8 +9,10 @@ import pandas as pd
 import pytest
 
 from ltlsafe.cli import main
-from ltlsafe.verify.commands import verify_run
-from ltlsafe.verify.trajectories import synthetic_random_walk, write_trajectories
+from ltlsafe.rundir.trajectories import write_trajectories
+from ltlsafe.testing import synthetic_random_walk
+from ltlsafe.verify import prism_files
+from ltlsafe.verify.pipeline import verify_run
 
 
 def _serving_like_run(tmp_path, episodes: int = 80):
@@ -53,7 +55,7 @@ def test_cli_writes_verify_json_and_dtmc_files(tmp_path, capsys):
 
 def test_backends_agree_and_abstraction_is_used(tmp_path):
     run, _ = _serving_like_run(tmp_path)
-    result = verify_run(run, abstraction="grid:2@0", backends=("storm", "builtin"))
+    result = verify_run(run, abstraction="grid:2@0", backends=("storm", "builtin")).to_json()
     assert result["abstraction"] == "grid:2@0"
     for name, entry in result["results"].items():
         storm, builtin = entry["trajectory"]["storm"], entry["trajectory"]["builtin"]
@@ -62,13 +64,14 @@ def test_backends_agree_and_abstraction_is_used(tmp_path):
 
 def test_dtmc_files_load_back(tmp_path):
     from ltlsafe.verify import check
-    from ltlsafe.verify.dtmc import DTMC
 
     run, _ = _serving_like_run(tmp_path)
-    result = verify_run(run, backends=("builtin",), intervals=False)
+    result = verify_run(run, backends=("builtin",), intervals=False).to_json()
     files = result["trajectory"]["files"]
     d = run / "dtmc"
-    back = DTMC.from_prism_explicit(d / files["tra"], d / files["lab"], d / files["srew"]["steps"])
+    back = prism_files.read_prism_explicit(
+        d / files["tra"], d / files["lab"], d / files["srew"]["steps"]
+    )
     (steps,) = check(back, ['R{"steps"}=? [F ("done" | "cut")]'], backend="builtin")
     assert steps == pytest.approx(result["results"]["steps"]["trajectory"]["builtin"])
 
@@ -147,7 +150,7 @@ def _nuclear_random_run(tmp_path, episodes: int = 150, seed: int = 3):
 
 def test_induced_nuclear_run_matches_its_monte_carlo(tmp_path):
     run = _nuclear_random_run(tmp_path)
-    result = verify_run(run, backends=("builtin",), induced=True, intervals=False)
+    result = verify_run(run, backends=("builtin",), induced=True, intervals=False).to_json()
     induced = result["induced"]
     assert induced["dtmc"]["states"] > 1000
     assert induced["dtmc"]["deterministic"] is False

@@ -11,10 +11,10 @@ import math
 
 import pytest
 
+from ltlsafe.rundir.trajectories import read_trajectories
 from ltlsafe.train import TrainConfig
 from ltlsafe.train.evaluate import evaluate, write_baseline_config
-from ltlsafe.verify.commands import verify_run
-from ltlsafe.verify.trajectories import read_trajectories
+from ltlsafe.verify.pipeline import verify_run
 
 
 @pytest.mark.parametrize(
@@ -29,7 +29,9 @@ def test_storm_and_builtin_agree_on_real_trajectories(tmp_path, env, spec, optio
     config = TrainConfig.from_dict({"env": env, "spec": spec, "env_options": options})
     run = write_baseline_config(config, tmp_path / "run")
     evaluate(run, episodes=40, deterministic=False, seed=3, random_policy=True)
-    result = verify_run(run, abstraction=abstraction, backends=("storm", "builtin"), intervals=False)
+    result = verify_run(
+        run, abstraction=abstraction, backends=("storm", "builtin"), intervals=False
+    ).to_json()
 
     compared = 0
     for name, entry in result["results"].items():

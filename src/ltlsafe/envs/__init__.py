@@ -3,6 +3,8 @@
 ``import ltlsafe.envs`` registers ``ltlsafe/ServingRobots-v0`` and ``ltlsafe/NuclearPlant-v0``
 (each with a ``vector_entry_point``, so ``gymnasium.make_vec`` uses the batched core).
 The batched cores are importable from here: ``from ltlsafe.envs import ServingRobotsCore``.
+Each environment's :class:`~ltlsafe.envs.profile.EnvProfile` (what the generic layers read)
+is registered here too: ``get_profile("serving")``.
 """
 
 from __future__ import annotations
@@ -11,8 +13,12 @@ from typing import Any
 
 import gymnasium
 
-SERVING_ID = "ltlsafe/ServingRobots-v0"
-NUCLEAR_ID = "ltlsafe/NuclearPlant-v0"
+from ltlsafe.envs.nuclear.profile import NUCLEAR
+from ltlsafe.envs.profile import EnvProfile, get_profile, profile_names, register_profile
+from ltlsafe.envs.serving.profile import SERVING
+
+SERVING_ID = SERVING.gym_id
+NUCLEAR_ID = NUCLEAR.gym_id
 
 
 def _register() -> None:
@@ -32,6 +38,8 @@ def _register() -> None:
 
 
 _register()
+register_profile(SERVING)
+register_profile(NUCLEAR)
 
 _LAZY = {
     "ServingRobotsCore": "ltlsafe.envs.serving.core",
@@ -48,4 +56,13 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module 'ltlsafe.envs' has no attribute {name!r}")
 
 
-__all__ = ["SERVING_ID", "NUCLEAR_ID", "ServingRobotsCore", "NuclearPlantCore"]
+__all__ = [
+    "NUCLEAR_ID",
+    "SERVING_ID",
+    "EnvProfile",
+    "NuclearPlantCore",
+    "ServingRobotsCore",
+    "get_profile",
+    "profile_names",
+    "register_profile",
+]

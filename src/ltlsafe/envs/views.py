@@ -122,9 +122,7 @@ def _check_render_mode(render_mode: str | None, metadata: Mapping[str, Any]) -> 
         )
 
 
-def _reset_single_copy(
-    core: Any, seed: int | None, options: dict[str, Any] | None
-) -> np.ndarray:
+def _reset_single_copy(core: Any, seed: int | None, options: dict[str, Any] | None) -> np.ndarray:
     """Reset a one-copy core (the single-env and PettingZoo views); returns ``(1, d)`` obs.
 
     Without a seed the copy continues its own seed stream; ``options["state"]`` hand-builds it.

@@ -20,14 +20,16 @@ docs/report.md:
 
 from __future__ import annotations
 
-import json
-import math
 import time
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from ltlsafe.atomic import json_number
 from ltlsafe.experiments.grid import Cell
+
+if TYPE_CHECKING:
+    from ltlsafe.verify.pipeline import VerifyReport
 
 # summary.json metric name → our quantity name.
 _MC_NAMES = {
@@ -75,32 +77,22 @@ def run_cell(cell: Cell, run_dir: Path) -> dict[str, Any]:
 
     if cell.verify.get("enabled", True):
         start = time.perf_counter()
-        try:
-            report = _verify(run_dir, cell.verify)
-        except ModuleNotFoundError as exc:
-            # The verifier is optional at run time (e.g. a checkout without it): keep the
-            # Monte Carlo results and say why the DTMC columns are empty.
-            if not (exc.name or "").startswith("ltlsafe.verify"):
-                raise
-            metrics["verify_status"] = f"unavailable: {exc}"
-            return metrics
+        report = _verify(run_dir, cell.verify)
         metrics["time_verify_s"] = time.perf_counter() - start
         metrics["verify_status"] = "ok"
         metrics.update(flatten_verify(report))
     return metrics
 
 
-def _verify(run_dir: Path, settings: Mapping[str, Any]) -> dict[str, Any]:
-    from ltlsafe.verify.commands import verify_run
+def _verify(run_dir: Path, settings: Mapping[str, Any]) -> VerifyReport:
+    from ltlsafe.verify.pipeline import verify_run
 
     backends = settings.get("backends", ["storm", "builtin"])
-    return dict(
-        verify_run(
-            run_dir,
-            abstraction=str(settings.get("abstraction", "exact")),
-            backends=list(backends) if isinstance(backends, (list, tuple)) else [str(backends)],
-            induced=bool(settings.get("induced", False)),
-        )
+    return verify_run(
+        run_dir,
+        abstraction=str(settings.get("abstraction", "exact")),
+        backends=list(backends) if isinstance(backends, (list, tuple)) else [str(backends)],
+        induced=bool(settings.get("induced", False)),
     )
 
 
@@ -158,8 +150,8 @@ PROPERTY_QUANTITIES = {
 }
 
 
-def flatten_verify(report: Mapping[str, Any]) -> dict[str, Any]:
-    """``verify.json`` → flat DTMC columns.
+def flatten_verify(report: VerifyReport) -> dict[str, Any]:
+    """A verification report → flat DTMC columns.
 
     From the trajectory DTMC: ``dtmc_<backend>_<quantity>``, ``dtmc_states``,
     ``dtmc_transitions``, ``dtmc_build_s`` and the interval-DTMC bounds
@@ -168,35 +160,25 @@ def flatten_verify(report: Mapping[str, Any]) -> dict[str, Any]:
     own names.
     """
     out: dict[str, Any] = {}
-    for prefix, key in (("dtmc", "trajectory"), ("induced", "induced")):
-        section = report.get(key)
-        if not isinstance(section, Mapping):
+    for prefix, chain in (("dtmc", report.trajectory), ("induced", report.induced)):
+        if chain is None:
             continue
-        size = section.get("dtmc") or {}
-        if isinstance(size, Mapping):
-            for field, column in (
-                ("states", "states"),
-                ("transitions", "transitions"),
-                ("build_seconds", "build_s"),
-            ):
-                if field in size:
-                    out[f"{prefix}_{column}"] = _float(size[field])
-        values = section.get("values") or {}
-        if isinstance(values, Mapping):
-            for backend, per_property in values.items():
-                if not isinstance(per_property, Mapping):
-                    continue
-                for name, value in per_property.items():
-                    quantity = PROPERTY_QUANTITIES.get(str(name), str(name))
-                    out[f"{prefix}_{backend}_{quantity}"] = _float(value)
-        interval = section.get("interval") or {}
-        bounds = interval.get("bounds") if isinstance(interval, Mapping) else None
-        if isinstance(bounds, Mapping):
-            for name, pair in bounds.items():
+        for field, column in (
+            ("states", "states"),
+            ("transitions", "transitions"),
+            ("build_seconds", "build_s"),
+        ):
+            if field in chain.dtmc:
+                out[f"{prefix}_{column}"] = float(chain.dtmc[field])
+        for backend, per_property in chain.values.items():
+            for name, value in per_property.items():
                 quantity = PROPERTY_QUANTITIES.get(str(name), str(name))
-                low, high = _pair(pair)
-                out[f"{prefix}_interval_{quantity}_low"] = low
-                out[f"{prefix}_interval_{quantity}_high"] = high
+                out[f"{prefix}_{backend}_{quantity}"] = float(value)
+        for name, pair in chain.bounds().items():
+            quantity = PROPERTY_QUANTITIES.get(str(name), str(name))
+            low, high = _pair(pair)
+            out[f"{prefix}_interval_{quantity}_low"] = low
+            out[f"{prefix}_interval_{quantity}_high"] = high
     return out
 
 
@@ -207,31 +189,7 @@ def _pair(value: Any) -> tuple[float, float]:
 
 
 def _float(value: Any) -> float:
-    if isinstance(value, str):
-        try:
-            return float(value)
-        except ValueError:
-            return float("nan")
     try:
-        return float(value)
+        return float(json_number(value))
     except (TypeError, ValueError):
         return float("nan")
-
-
-def load_result(run_dir: Path) -> dict[str, Any]:
-    """The metrics a finished cell recorded (``result.json``)."""
-    data = json.loads((Path(run_dir) / "result.json").read_text(encoding="utf-8"))
-    metrics = data.get("metrics", {})
-    return (
-        {k: (float(v) if v in ("inf", "-inf", "nan") else v) for k, v in metrics.items()}
-        if isinstance(metrics, dict)
-        else {}
-    )
-
-
-def is_finite(value: Any) -> bool:
-    """Whether a metric value is a finite number."""
-    try:
-        return math.isfinite(float(value))
-    except (TypeError, ValueError):
-        return False

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from ltlsafe.errors import ConfigError
+from ltlsafe.train.config import set_dotted
 
 TOP_LEVEL_KEYS = (
     "experiment",
@@ -160,19 +161,6 @@ class SweepSpec:
             "report": dict(self.report),
             "cells": [c.run_id for c in self.cells],
         }
-
-
-def set_dotted(target: dict[str, Any], key: str, value: Any) -> None:
-    """Set ``target["a"]["b"] = value`` for ``key == "a.b"``, creating folders as needed."""
-    parts = key.split(".")
-    node = target
-    for part in parts[:-1]:
-        child = node.get(part)
-        if not isinstance(child, dict):
-            child = {}
-            node[part] = child
-        node = child
-    node[parts[-1]] = value
 
 
 def load_sweep(path: str | os.PathLike[str], *, quick: bool = False) -> SweepSpec:

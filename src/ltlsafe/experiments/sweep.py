@@ -33,12 +33,14 @@ import os
 import shutil
 import signal
 import sys
+import threading
 import time
 import traceback
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
+from multiprocessing.process import BaseProcess
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +51,7 @@ from ltlsafe.experiments.grid import Cell, SweepSpec
 DEFAULT_CELL_FN = "ltlsafe.experiments.cell:run_cell"
 ENGINES = ("local", "ray")
 MAX_ATTEMPTS = 2  # a cell whose worker dies twice is recorded as failed
+STOP_TIMEOUT_S = 10.0  # for a broken pool to stop its workers
 
 CellFn = Callable[[Cell, Path], Mapping[str, Any]]
 
@@ -229,7 +232,9 @@ def run_sweep(
                 results = _run_ray(todo, runs, cell_fn, workers, address, progress)
     finally:
         if write_results and (out / "runs").exists():
-            _write_results(out)
+            from ltlsafe.report.results import write_results_csv  # pandas: only when needed
+
+            write_results_csv(out)
     outcomes.update(results)
     summary = SweepSummary(out, [outcomes[c.run_id] for c in spec.cells if c.run_id in outcomes])
     summary.wall_s = time.perf_counter() - started
@@ -247,23 +252,27 @@ def _run_local(
     method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
     context = multiprocessing.get_context(method)
     while pending:
-        executor = ProcessPoolExecutor(
-            max_workers=min(workers, max(1, len(pending))),
-            mp_context=context,
-            initializer=_init_worker,
-        )
+        size = min(workers, max(1, len(pending)))
+        pool = _PoolWorkers(size)
+        executor = ProcessPoolExecutor(size, mp_context=context, initializer=_init_worker)
         in_flight: dict[Future[CellOutcome], Cell] = {}
         broken = False
-        exit_codes: dict[int, int | None] = {}
+        culprits: set[str] | None = None
         try:
             while pending or in_flight:
                 # Submit no more than there are workers, so "running" in the display is true
                 # and, when the pool breaks, the cells in flight are exactly the ones to retry.
                 while pending and not broken and len(in_flight) < workers:
                     cell = pending.popleft()
-                    future = executor.submit(
-                        execute_cell, cell_fn, cell.to_dict(), str(runs / cell.run_id)
-                    )
+                    try:
+                        future = executor.submit(
+                            execute_cell, cell_fn, cell.to_dict(), str(runs / cell.run_id)
+                        )
+                    except BrokenProcessPool:  # a worker died since the last wait
+                        pending.appendleft(cell)
+                        broken = True
+                        break
+                    pool.track()
                     in_flight[future] = cell
                     progress.start(cell.run_id)
                 if not in_flight:
@@ -275,88 +284,105 @@ def _run_local(
                     try:
                         outcome = future.result()
                     except BrokenProcessPool:
-                        if not broken:
-                            exit_codes = _exit_codes(executor)
                         broken = True
-                        if _was_bystander(runs / cell.run_id, exit_codes):
+                        if culprits is None:  # judge every cell of the broken pool at once
+                            culprits = pool.culprits(executor, [cell, *in_flight.values()], runs)
+                        # Bystanders retry free; a culprit is retried once, then recorded.
+                        charged = cell.run_id in culprits
+                        attempts[cell.run_id] += int(charged)
+                        if not charged or attempts[cell.run_id] < MAX_ATTEMPTS:
                             progress.retry(cell.run_id)
                             pending.appendleft(cell)
                             continue
-                        attempts[cell.run_id] += 1
-                        if attempts[cell.run_id] >= MAX_ATTEMPTS:
-                            outcome = record_failure(
-                                cell,
-                                runs / cell.run_id,
-                                f"worker process died {attempts[cell.run_id]} times while "
-                                f"running this cell (killed or crashed)",
-                            )
-                        else:
-                            progress.retry(cell.run_id)
-                            pending.appendleft(cell)
-                            continue
+                        why = f"worker process died {attempts[cell.run_id]} times while running"
+                        why += " this cell (killed or crashed)"
+                        outcome = record_failure(cell, runs / cell.run_id, why)
                     results[cell.run_id] = outcome
                     progress.finish(outcome)
                 if broken and not in_flight:
                     break
         except BaseException:
-            _kill_pool(executor)
+            pool.kill()
+            executor.shutdown(wait=False, cancel_futures=True)
             raise
-        executor.shutdown(wait=not broken, cancel_futures=True)
         if broken:
-            _kill_pool(executor)
+            pool.stop(executor)
+        else:
+            executor.shutdown(wait=True, cancel_futures=True)
     return results
 
 
-def _exit_codes(executor: ProcessPoolExecutor) -> dict[int, int | None]:
-    """Exit codes of a broken pool's workers by pid, once the pool has stopped them."""
-    processes = dict(getattr(executor, "_processes", None) or {})
-    for process in processes.values():
-        process.join(timeout=10)
-    return {pid: process.exitcode for pid, process in processes.items()}
+class _PoolWorkers:
+    """One local pool's workers as ``Process`` objects (:func:`multiprocessing.active_children`;
+    ``os.waitpid`` cannot see forkserver workers): exit codes by pid, and kill on abort."""
 
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self.processes: dict[int, BaseProcess] = {}
+        self._others = set(multiprocessing.active_children())  # children not of this pool
+        self._exit_codes: dict[int, int | None] | None = None
 
-def _was_bystander(run_dir: Path, exit_codes: dict[int, int | None]) -> bool:
-    """True when the cell's worker was stopped by the broken pool (SIGTERM), i.e. another
-    worker's death took it down; unknown cases count as the culprit."""
-    try:
-        pid = int((run_dir / "worker.pid").read_text().strip())
-    except (OSError, ValueError):
-        return False
-    return exit_codes.get(pid) == -signal.SIGTERM
+    def track(self, *, force: bool = False) -> None:
+        """Record the workers started so far (the pool starts them in ``submit``)."""
+        if force or len(self.processes) < self.size:
+            for process in multiprocessing.active_children():
+                if process not in self._others and process.pid is not None:
+                    self.processes.setdefault(process.pid, process)
 
+    def culprits(self, executor: ProcessPoolExecutor, cells: list[Cell], runs: Path) -> set[str]:
+        """Run ids to charge with a broken pool: cells whose worker (``worker.pid``) died not by
+        the pool's SIGTERM (bystanders' fate); else those not known to have started in it."""
+        codes = self.stop(executor)
+        started, unknown = set(), set()
+        for cell in cells:
+            try:
+                pid = int((runs / cell.run_id / "worker.pid").read_text().strip())
+            except (OSError, ValueError):
+                pid = -1
+            if pid not in self.processes:
+                unknown.add(cell.run_id)
+            elif codes.get(pid) != -signal.SIGTERM:
+                started.add(cell.run_id)
+        return started or unknown
 
-def _kill_pool(executor: ProcessPoolExecutor) -> None:
-    # Workers ignore SIGINT (the driver owns Ctrl-C), so stop them explicitly; their
-    # partial run directories stay incomplete (no DONE) and are redone on resume.
-    processes = dict(getattr(executor, "_processes", None) or {})
-    for process in processes.values():
-        if process.is_alive():
+    def stop(self, executor: ProcessPoolExecutor) -> dict[int, int | None]:
+        """Let a broken pool SIGTERM and reap its workers, then (not racing the pool's thread)
+        return their exit codes by pid; ``{}`` when that takes too long. Idempotent."""
+        if self._exit_codes is None:
+            kwargs = {"wait": True, "cancel_futures": True}
+            stopper = threading.Thread(target=executor.shutdown, kwargs=kwargs, daemon=True)
+            stopper.start()
+            stopper.join(timeout=STOP_TIMEOUT_S)
+            if stopper.is_alive():  # a worker outlived SIGTERM: kill it, codes unknown
+                self.kill(join=False)
+                stopper.join(timeout=STOP_TIMEOUT_S)
+            done = not stopper.is_alive()
+            self._exit_codes = {p: w.exitcode for p, w in self.processes.items()} if done else {}
+        return self._exit_codes
+
+    def kill(self, *, join: bool = True) -> None:
+        """SIGKILL the workers, which ignore SIGINT (``Process.kill`` skips exited ones)."""
+        self.track(force=True)
+        for process in self.processes.values():
             process.kill()
-    for process in processes.values():
-        process.join(timeout=5)
-    executor.shutdown(wait=False, cancel_futures=True)
+        for process in self.processes.values() if join else ():
+            process.join(timeout=5)
 
 
-def _init_worker() -> None:
+def _init_worker(ignore_sigint: bool = True) -> None:
     # One BLAS/torch thread per worker: the pool already uses every core, and oversubscribed
     # threads make 2-core machines several times slower.
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[var] = "1"
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if ignore_sigint:  # pool workers: the driver owns Ctrl-C
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
 
 
 def _ray_execute(cell_fn: str, cell_data: Mapping[str, Any], run_dir: str) -> CellOutcome:
-    _init_worker_env()
+    _init_worker(ignore_sigint=False)
     return execute_cell(cell_fn, cell_data, run_dir)
-
-
-def _init_worker_env() -> None:
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        os.environ[var] = "1"
-    if "torch" in sys.modules:
-        sys.modules["torch"].set_num_threads(1)
 
 
 def _run_ray(
@@ -571,17 +597,3 @@ def _result(
 
 def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-
-
-def _write_results(out: Path) -> None:
-    from ltlsafe.report.results import write_results_csv
-
-    write_results_csv(out)
-
-
-def outcomes_table(outcomes: Iterable[CellOutcome]) -> list[dict[str, Any]]:
-    """Outcomes as plain dicts (for JSON output and tests)."""
-    return [
-        {"run_id": o.run_id, "status": o.status, "elapsed_s": o.elapsed_s, "error": o.error}
-        for o in outcomes
-    ]

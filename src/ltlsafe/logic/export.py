@@ -2,7 +2,10 @@
 
 * :func:`to_spot` is the canonical text of a formula (``str(f)``); it uses as few
   parentheses as the precedence of :mod:`ltlsafe.logic.parser` allows, so that
-  ``parse(to_spot(f)) == f`` for every formula (tested with hypothesis).
+  ``parse(to_spot(f)) == f`` for every formula (tested with hypothesis). It is defined in
+  :mod:`ltlsafe.logic.syntax` (which needs it for ``str``, and must not import this module)
+  and re-exported here, as are :class:`ExportError`, ``format_expr``, ``format_name`` and
+  ``format_number``.
 * :func:`to_prism` writes a path formula for ``P=? [ ... ]`` in PRISM and Storm, fully
   parenthesised because PRISM's temporal precedence is the opposite of Spot's
   (there ``F a & b`` means ``F (a & b)``).
@@ -16,11 +19,11 @@ from __future__ import annotations
 import math
 import re
 
-from ltlsafe.errors import LtlsafeError
 from ltlsafe.logic.syntax import (
     And,
     Atom,
     Const,
+    ExportError,
     Expr,
     Finally,
     Formula,
@@ -35,17 +38,19 @@ from ltlsafe.logic.syntax import (
     Predicate,
     Release,
     Signal,
-    StrongRelease,
     Until,
     WeakUntil,
     Xor,
+    format_number,
+    to_spot,
 )
+from ltlsafe.logic.syntax import format_expr as format_expr  # re-exported: the Spot printer
+from ltlsafe.logic.syntax import format_name as format_name
 
 __all__ = ["ExportError", "to_ltlf2dfa", "to_prism", "to_spot"]
 
+# PRISM identifiers: letters, digits and '_', not starting with a digit.
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
-# Kept in sync with parser.KEYWORDS (not imported, so that printing never needs the parser).
-_SPOT_KEYWORDS = frozenset({"X", "F", "G", "U", "W", "R", "M", "true", "false", "xor"})
 # PRISM's reserved words (PRISM manual, "Identifiers"): they cannot name a variable.
 _PRISM_WORDS = (
     "A bool clock const ctmc C double dtmc E endinit endinvariant endmodule endrewards "
@@ -54,141 +59,6 @@ _PRISM_WORDS = (
     "Rmin R S stochastic system true U W"
 )
 _PRISM_KEYWORDS = frozenset(_PRISM_WORDS.split())
-
-
-class ExportError(LtlsafeError, ValueError):
-    """A formula has no faithful rendering in the requested target syntax."""
-
-
-# --------------------------------------------------------------------------- Spot
-
-# Binding strength (higher binds tighter) and associativity of each binary node.
-_LEVEL_IMPLIES, _LEVEL_OR, _LEVEL_XOR, _LEVEL_AND, _LEVEL_UNTIL, _LEVEL_UNARY, _LEVEL_ATOM = range(
-    1, 8
-)
-_BINARY: dict[type, tuple[str, int, bool]] = {  # node type -> (symbol, level, right-assoc)
-    Implies: ("->", _LEVEL_IMPLIES, True),
-    Iff: ("<->", _LEVEL_IMPLIES, True),
-    Or: ("|", _LEVEL_OR, False),
-    Xor: ("xor", _LEVEL_XOR, False),
-    And: ("&", _LEVEL_AND, False),
-    Until: ("U", _LEVEL_UNTIL, True),
-    WeakUntil: ("W", _LEVEL_UNTIL, True),
-    Release: ("R", _LEVEL_UNTIL, True),
-    StrongRelease: ("M", _LEVEL_UNTIL, True),
-}
-
-
-def _level(f: Formula) -> int:
-    if isinstance(f, (Not, Next, Finally, Globally)):
-        return _LEVEL_UNARY
-    entry = _BINARY.get(type(f))
-    return entry[1] if entry else _LEVEL_ATOM
-
-
-def format_number(value: float) -> str:
-    """A literal that reads back as exactly ``value`` (integral values without ``.0``).
-
-    Raises:
-        ExportError: ``value`` is NaN (no literal denotes it).
-    """
-    if math.isnan(value):
-        raise ExportError("NaN cannot be written as a number literal in a formula")
-    if math.isinf(value):
-        return "1e999" if value > 0 else "-1e999"  # float("1e999") is inf
-    if value == int(value) and abs(value) < 1e15:
-        return str(int(value))
-    return repr(float(value))  # shortest text that round-trips (Python's float repr)
-
-
-def format_name(name: str) -> str:
-    """A bare name when it is a plain identifier and not a keyword, else a quoted one."""
-    if _IDENT.match(name) and name not in _SPOT_KEYWORDS:
-        return name
-    return '"' + name.replace("\\", "\\\\").replace('"', '\\"') + '"'
-
-
-_ARITH_LEVEL = {"+": 1, "-": 1, "*": 2, "/": 2}
-
-
-def format_expr(e: Expr, level: int = 0) -> str:
-    """Arithmetic with minimal parentheses (``+ -`` < ``* /`` < unary ``-``, left-assoc)."""
-    if isinstance(e, Num):
-        return format_number(e.value)
-    if isinstance(e, Signal):
-        return format_name(e.name)
-    if isinstance(e, Neg):
-        # `-2` would read back as the literal Num(-2), so a negated literal keeps its parentheses.
-        inner = format_expr(e.operand, 3)
-        if isinstance(e.operand, Num):
-            inner = f"({format_number(e.operand.value)})"
-        text = "-" + inner
-        return text if level <= 3 else f"({text})"
-    own = _ARITH_LEVEL[e.op]
-    text = f"{format_expr(e.left, own)} {e.op} {format_expr(e.right, own + 1)}"
-    return f"({text})" if own < level else text
-
-
-def to_spot(f: Formula) -> str:
-    """Canonical Spot-style text of ``f`` with minimal unambiguous parentheses.
-
-    Bounded operators print as ``F[a:b]``/``G[a:b]`` (``F[a:]`` when unbounded above) and
-    ``U<=k``; atoms that are not plain identifiers or are keywords are quoted. Predicates
-    under a unary operator are parenthesised for readability (``G (min_dist >= 0.5)``).
-
-    Args:
-        f: The formula.
-
-    Returns:
-        Text that :func:`ltlsafe.logic.parse` reads back as a formula equal to ``f``.
-    """
-    if isinstance(f, Const):
-        return "true" if f.value else "false"
-    if isinstance(f, Atom):
-        return format_name(f.name)
-    if isinstance(f, Predicate):
-        return f"{format_expr(f.left)} {f.op} {format_expr(f.right)}"
-    if isinstance(f, (Not, Next, Finally, Globally)):
-        operand = f.operand
-        inner = to_spot(operand)
-        if _level(operand) < _LEVEL_UNARY or isinstance(operand, Predicate):
-            inner = f"({inner})"
-        if isinstance(f, Not):
-            return "!" + inner
-        if isinstance(f, Next):
-            return ("X[!] " if f.strong else "X ") + inner
-        name = "F" if isinstance(f, Finally) else "G"
-        if f.lo == 0 and f.hi is None:
-            return f"{name} {inner}"
-        return f"{name}[{f.lo}:{'' if f.hi is None else f.hi}] {inner}"
-    if isinstance(f, (And, Or, Xor)) and isinstance(f.left, type(f)):
-        # Long left-nested chains (a & b & c & ...) are printed iteratively, not recursively.
-        operands = [f.right]
-        node: Formula = f.left
-        while type(node) is type(f):
-            operands.append(node.right)  # type: ignore[union-attr]
-            node = node.left  # type: ignore[union-attr]
-        symbol, level, _ = _BINARY[type(f)]
-        parts = [_operand_text(node, level, False)]
-        parts += [_operand_text(g, level, True) for g in reversed(operands)]
-        return f" {symbol} ".join(parts)
-    symbol, level, right_assoc = _BINARY[type(f)]
-    if isinstance(f, Until) and f.hi is not None:
-        symbol = f"U<={f.hi}"
-    left, right = to_spot(f.left), to_spot(f.right)
-    left_level, right_level = _level(f.left), _level(f.right)
-    if left_level < level or (right_assoc and left_level == level):
-        left = f"({left})"
-    if right_level < level or (not right_assoc and right_level == level):
-        right = f"({right})"
-    return f"{left} {symbol} {right}"
-
-
-def _operand_text(g: Formula, level: int, right: bool) -> str:
-    """An operand of a left-associative operator at ``level``."""
-    text = to_spot(g)
-    own = _level(g)
-    return f"({text})" if own < level or (right and own == level) else text
 
 
 # --------------------------------------------------------------------------- PRISM / Storm

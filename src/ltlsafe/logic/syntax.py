@@ -15,39 +15,64 @@ Two layers:
 
 Finite-trace conventions (SPEC §1) are documented on each temporal node and implemented by
 :mod:`ltlsafe.logic.semantics` (the reference evaluator).
+
+The canonical Spot printer (:func:`to_spot`, :func:`format_expr`) lives here too, because
+``str(node)`` is defined by it: keeping it next to the nodes means this module imports no
+other part of :mod:`ltlsafe.logic`. :mod:`ltlsafe.logic.export` re-exports it beside the
+PRISM and ltlf2dfa printers.
 """
 
 from __future__ import annotations
 
+import math
+import re
 from dataclasses import dataclass
-from typing import ClassVar, TypeAlias
+from typing import ClassVar, TypeAlias, cast
+
+from ltlsafe.errors import LtlsafeError
+
+
+class ExportError(LtlsafeError, ValueError):
+    """A formula has no faithful rendering in the requested target syntax."""
+
+
+class _Node:
+    """Base of every expression and formula node: ``str(node)`` is its canonical Spot text."""
+
+    __slots__ = ()
+
+    def __str__(self) -> str:
+        if isinstance(self, (Num, Signal, Neg, Arith)):
+            return format_expr(self)
+        return to_spot(cast("Formula", self))
+
 
 # --------------------------------------------------------------------------- expressions
 
 
 @dataclass(frozen=True)
-class Num:
+class Num(_Node):
     """A numeric literal inside a predicate."""
 
     value: float
 
 
 @dataclass(frozen=True)
-class Signal:
+class Signal(_Node):
     """A named numeric signal (a label whose value is a number), e.g. ``min_dist``."""
 
     name: str
 
 
 @dataclass(frozen=True)
-class Neg:
+class Neg(_Node):
     """Arithmetic negation ``-e``."""
 
     operand: Expr
 
 
 @dataclass(frozen=True)
-class Arith:
+class Arith(_Node):
     """A binary arithmetic operation; ``op`` is one of ``+ - * /``."""
 
     op: str
@@ -63,21 +88,21 @@ Expr: TypeAlias = Num | Signal | Neg | Arith
 
 
 @dataclass(frozen=True)
-class Const:
+class Const(_Node):
     """``true`` or ``false``."""
 
     value: bool
 
 
 @dataclass(frozen=True)
-class Atom:
+class Atom(_Node):
     """A Boolean atomic proposition, written bare (``collision``) or quoted (``"collision"``)."""
 
     name: str
 
 
 @dataclass(frozen=True)
-class Predicate:
+class Predicate(_Node):
     """A numeric comparison ``left op right``; ``op`` is one of ``< <= > >= == !=``.
 
     Predicates bind tighter than every logic operator.
@@ -91,14 +116,14 @@ class Predicate:
 
 
 @dataclass(frozen=True)
-class Not:
+class Not(_Node):
     """``! φ``."""
 
     operand: Formula
 
 
 @dataclass(frozen=True)
-class And:
+class And(_Node):
     """``φ & ψ``."""
 
     left: Formula
@@ -106,7 +131,7 @@ class And:
 
 
 @dataclass(frozen=True)
-class Or:
+class Or(_Node):
     """``φ | ψ``."""
 
     left: Formula
@@ -114,7 +139,7 @@ class Or:
 
 
 @dataclass(frozen=True)
-class Xor:
+class Xor(_Node):
     """``φ xor ψ``."""
 
     left: Formula
@@ -122,7 +147,7 @@ class Xor:
 
 
 @dataclass(frozen=True)
-class Implies:
+class Implies(_Node):
     """``φ -> ψ`` (right-associative)."""
 
     left: Formula
@@ -130,7 +155,7 @@ class Implies:
 
 
 @dataclass(frozen=True)
-class Iff:
+class Iff(_Node):
     """``φ <-> ψ`` (right-associative)."""
 
     left: Formula
@@ -138,7 +163,7 @@ class Iff:
 
 
 @dataclass(frozen=True)
-class Next:
+class Next(_Node):
     """``X φ`` (weak: true at the last step) or ``X[!] φ`` (strong: false at the last step)."""
 
     operand: Formula
@@ -146,7 +171,7 @@ class Next:
 
 
 @dataclass(frozen=True)
-class Finally:
+class Finally(_Node):
     """``F φ`` / ``F[lo:hi] φ`` / ``F<=hi φ``: strong, a witness must lie inside the trace.
 
     At step i it holds iff φ holds at some step j with ``i+lo <= j <= min(i+hi, n-1)``
@@ -159,7 +184,7 @@ class Finally:
 
 
 @dataclass(frozen=True)
-class Globally:
+class Globally(_Node):
     """``G φ`` / ``G[lo:hi] φ`` / ``G<=hi φ``: weak, φ at every step of the window inside the trace."""
 
     operand: Formula
@@ -168,7 +193,7 @@ class Globally:
 
 
 @dataclass(frozen=True)
-class Until:
+class Until(_Node):
     """``φ U ψ`` (strong) or ``φ U<=hi ψ`` (ψ within ``hi`` steps, φ before it)."""
 
     left: Formula
@@ -177,7 +202,7 @@ class Until:
 
 
 @dataclass(frozen=True)
-class WeakUntil:
+class WeakUntil(_Node):
     """``φ W ψ`` = ``(φ U ψ) | G φ``."""
 
     left: Formula
@@ -185,7 +210,7 @@ class WeakUntil:
 
 
 @dataclass(frozen=True)
-class Release:
+class Release(_Node):
     """``φ R ψ`` = ``!(!φ U !ψ)`` (weak)."""
 
     left: Formula
@@ -193,7 +218,7 @@ class Release:
 
 
 @dataclass(frozen=True)
-class StrongRelease:
+class StrongRelease(_Node):
     """``φ M ψ`` = ``ψ U (φ & ψ)`` (strong)."""
 
     left: Formula
@@ -222,16 +247,136 @@ Formula: TypeAlias = (
 TRUE = Const(True)
 FALSE = Const(False)
 
+# --------------------------------------------------------------------------- Spot printer
 
-def _spot_text(node: Formula | Expr) -> str:
-    """``str(node)``: canonical Spot syntax (imported lazily: export imports this module)."""
-    from ltlsafe.logic import export
+_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+# Kept in sync with parser.KEYWORDS (not imported, so that printing never needs the parser).
+_SPOT_KEYWORDS = frozenset({"X", "F", "G", "U", "W", "R", "M", "true", "false", "xor"})
 
-    if isinstance(node, (Num, Signal, Neg, Arith)):
-        return export.format_expr(node)
-    return export.to_spot(node)
+# Binding strength (higher binds tighter) and associativity of each binary node.
+_LEVEL_IMPLIES, _LEVEL_OR, _LEVEL_XOR, _LEVEL_AND, _LEVEL_UNTIL, _LEVEL_UNARY, _LEVEL_ATOM = range(
+    1, 8
+)
+_BINARY: dict[type, tuple[str, int, bool]] = {  # node type -> (symbol, level, right-assoc)
+    Implies: ("->", _LEVEL_IMPLIES, True),
+    Iff: ("<->", _LEVEL_IMPLIES, True),
+    Or: ("|", _LEVEL_OR, False),
+    Xor: ("xor", _LEVEL_XOR, False),
+    And: ("&", _LEVEL_AND, False),
+    Until: ("U", _LEVEL_UNTIL, True),
+    WeakUntil: ("W", _LEVEL_UNTIL, True),
+    Release: ("R", _LEVEL_UNTIL, True),
+    StrongRelease: ("M", _LEVEL_UNTIL, True),
+}
 
 
-for _node in (Num, Signal, Neg, Arith, *Formula.__args__):  # type: ignore[attr-defined]
-    _node.__str__ = _spot_text  # type: ignore[assignment,method-assign]
-del _node
+def _level(f: Formula) -> int:
+    if isinstance(f, (Not, Next, Finally, Globally)):
+        return _LEVEL_UNARY
+    entry = _BINARY.get(type(f))
+    return entry[1] if entry else _LEVEL_ATOM
+
+
+def format_number(value: float) -> str:
+    """A literal that reads back as exactly ``value`` (integral values without ``.0``).
+
+    Raises:
+        ExportError: ``value`` is NaN (no literal denotes it).
+    """
+    if math.isnan(value):
+        raise ExportError("NaN cannot be written as a number literal in a formula")
+    if math.isinf(value):
+        return "1e999" if value > 0 else "-1e999"  # float("1e999") is inf
+    if value == int(value) and abs(value) < 1e15:
+        return str(int(value))
+    return repr(float(value))  # shortest text that round-trips (Python's float repr)
+
+
+def format_name(name: str) -> str:
+    """A bare name when it is a plain identifier and not a keyword, else a quoted one."""
+    if _IDENT.match(name) and name not in _SPOT_KEYWORDS:
+        return name
+    return '"' + name.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+_ARITH_LEVEL = {"+": 1, "-": 1, "*": 2, "/": 2}
+
+
+def format_expr(e: Expr, level: int = 0) -> str:
+    """Arithmetic with minimal parentheses (``+ -`` < ``* /`` < unary ``-``, left-assoc)."""
+    if isinstance(e, Num):
+        return format_number(e.value)
+    if isinstance(e, Signal):
+        return format_name(e.name)
+    if isinstance(e, Neg):
+        # `-2` would read back as the literal Num(-2), so a negated literal keeps its parentheses.
+        inner = format_expr(e.operand, 3)
+        if isinstance(e.operand, Num):
+            inner = f"({format_number(e.operand.value)})"
+        text = "-" + inner
+        return text if level <= 3 else f"({text})"
+    own = _ARITH_LEVEL[e.op]
+    text = f"{format_expr(e.left, own)} {e.op} {format_expr(e.right, own + 1)}"
+    return f"({text})" if own < level else text
+
+
+def to_spot(f: Formula) -> str:
+    """Canonical Spot-style text of ``f`` with minimal unambiguous parentheses.
+
+    Bounded operators print as ``F[a:b]``/``G[a:b]`` (``F[a:]`` when unbounded above) and
+    ``U<=k``; atoms that are not plain identifiers or are keywords are quoted. Predicates
+    under a unary operator are parenthesised for readability (``G (min_dist >= 0.5)``).
+
+    Args:
+        f: The formula.
+
+    Returns:
+        Text that :func:`ltlsafe.logic.parse` reads back as a formula equal to ``f``.
+    """
+    if isinstance(f, Const):
+        return "true" if f.value else "false"
+    if isinstance(f, Atom):
+        return format_name(f.name)
+    if isinstance(f, Predicate):
+        return f"{format_expr(f.left)} {f.op} {format_expr(f.right)}"
+    if isinstance(f, (Not, Next, Finally, Globally)):
+        operand = f.operand
+        inner = to_spot(operand)
+        if _level(operand) < _LEVEL_UNARY or isinstance(operand, Predicate):
+            inner = f"({inner})"
+        if isinstance(f, Not):
+            return "!" + inner
+        if isinstance(f, Next):
+            return ("X[!] " if f.strong else "X ") + inner
+        name = "F" if isinstance(f, Finally) else "G"
+        if f.lo == 0 and f.hi is None:
+            return f"{name} {inner}"
+        return f"{name}[{f.lo}:{'' if f.hi is None else f.hi}] {inner}"
+    if isinstance(f, (And, Or, Xor)) and isinstance(f.left, type(f)):
+        # Long left-nested chains (a & b & c & ...) are printed iteratively, not recursively.
+        operands = [f.right]
+        node: Formula = f.left
+        while type(node) is type(f):
+            operands.append(node.right)  # type: ignore[union-attr]
+            node = node.left  # type: ignore[union-attr]
+        symbol, level, _ = _BINARY[type(f)]
+        parts = [_operand_text(node, level, False)]
+        parts += [_operand_text(g, level, True) for g in reversed(operands)]
+        return f" {symbol} ".join(parts)
+    symbol, level, right_assoc = _BINARY[type(f)]
+    if isinstance(f, Until) and f.hi is not None:
+        symbol = f"U<={f.hi}"
+    left, right = to_spot(f.left), to_spot(f.right)
+    left_level, right_level = _level(f.left), _level(f.right)
+    if left_level < level or (right_assoc and left_level == level):
+        left = f"({left})"
+    if right_level < level or (not right_assoc and right_level == level):
+        right = f"({right})"
+    return f"{left} {symbol} {right}"
+
+
+def _operand_text(g: Formula, level: int, right: bool) -> str:
+    """An operand of a left-associative operator at ``level``."""
+    text = to_spot(g)
+    own = _level(g)
+    return f"({text})" if own < level or (right and own == level) else text

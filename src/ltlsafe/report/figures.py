@@ -458,14 +458,14 @@ def environment_media(
 ) -> list[Figure]:
     """``environment.png`` (the start state) and ``episode.gif`` (one episode of the picked
     model, or of a random policy when there is no model). Returns what could be drawn."""
-    env_name = {"serving": "serving", "nuclear": "nuclear"}.get(experiment)
-    if env_name is None:
-        return []
-    from ltlsafe.train.config import ENVIRONMENTS
+    from ltlsafe.envs.profile import find_profile
 
-    figures: list[Figure] = []
-    env_id = ENVIRONMENTS[env_name][0]
     config = _run_config(best, sweep_dir)
+    profile = find_profile(str(config.get("env") or experiment))
+    if profile is None:
+        return []
+    figures: list[Figure] = []
+    env_id = profile.gym_id
     options = dict(config.get("env_options") or {})
     try:
         import gymnasium as gym

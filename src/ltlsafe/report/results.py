@@ -1,4 +1,4 @@
-"""The results table: one row per run of a sweep directory, and its aggregation per config.
+"""The results table: one row per run of a sweep directory.
 
 Row columns (``results.csv``):
 
@@ -133,73 +133,6 @@ def paper_key(row: pd.Series | dict[str, Any]) -> tuple[Any, Any]:
     if math.isnan(lr):
         lr = _get(row, "learning_rate")
     return ts, lr
-
-
-def aggregate(df: pd.DataFrame) -> pd.DataFrame:
-    """One row per (config, mode): seeds averaged.
-
-    The config is every override except ``seed``. For each numeric column the result holds
-    the mean over seeds; ``n_seeds`` counts them. For every ``<q>_mean`` column it adds
-    ``<q>_agg_low``/``<q>_agg_high``: a 95 % t-interval over the seeds' means when there are
-    ≥ 2 seeds, else the run's own Monte Carlo CI (``<q>_ci_low``/``<q>_ci_high``).
-    """
-    ok = df[df["status"] == "ok"] if "status" in df.columns else df
-    if ok.empty:
-        return pd.DataFrame()
-    keys = config_keys(df)
-    numeric = [
-        c
-        for c in ok.columns
-        if c not in keys and c != "seed" and pd.api.types.is_numeric_dtype(ok[c])
-    ]
-    rows = []
-    for group_key, group in ok.groupby(keys, sort=False, dropna=False) if keys else [((), ok)]:
-        values = group_key if isinstance(group_key, tuple) else (group_key,)
-        row: dict[str, Any] = dict(zip(keys, values))
-        row["n_seeds"] = len(group)
-        row["run_ids"] = " ".join(group["run_id"])
-        for col in numeric:
-            row[col] = float(group[col].mean()) if group[col].notna().any() else float("nan")
-        for col in numeric:
-            if not col.endswith("_mean"):
-                continue
-            q = col[: -len("_mean")]
-            low, high = _interval(group, q)
-            row[f"{q}_agg_low"], row[f"{q}_agg_high"] = low, high
-        # Quantities as the tables show them (DTMC preferred) — averaged over seeds.
-        for quantity in QUANTITIES:
-            vals = [metric(r, quantity) for _, r in group.iterrows()]
-            finite = [v for v in vals if not math.isnan(v)]
-            row[f"value_{quantity}"] = float(np.mean(finite)) if finite else float("nan")
-        rows.append(row)
-    return pd.DataFrame(rows)
-
-
-def config_keys(df: pd.DataFrame) -> list[str]:
-    """The columns that identify a config (every override but the seed)."""
-    skip = set(BOOK_COLUMNS) | {"seed"}
-    keys = [c for c in ("mode", "total_timesteps", "learning_rate") if c in df.columns]
-    # other overrides: columns that are not metrics. Metrics are numeric and come from the
-    # cell; overrides are recorded in cell.json — the convention is that override names
-    # contain a dot or appear before the first metric column.
-    for col in df.columns:
-        if col in skip or col in keys:
-            continue
-        if "." in col:
-            keys.append(col)
-    return keys
-
-
-def _interval(group: pd.DataFrame, q: str) -> tuple[float, float]:
-    means = group[f"{q}_mean"].dropna().to_numpy(dtype=float)
-    if len(means) >= 2:
-        from scipy import stats
-
-        half = stats.t.ppf(0.975, len(means) - 1) * means.std(ddof=1) / math.sqrt(len(means))
-        return float(means.mean() - half), float(means.mean() + half)
-    low = _get(group.iloc[0], f"{q}_ci_low")
-    high = _get(group.iloc[0], f"{q}_ci_high")
-    return low, high
 
 
 def _get(row: pd.Series | dict[str, Any], key: str) -> float:

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ltlsafe.experiments import paper
+from ltlsafe.report import paper
 from ltlsafe.report.results import metric, paper_key
 
 WITH, WITHOUT = "penalty", "none"
@@ -136,7 +136,7 @@ def stat(df: pd.DataFrame, ts: int, lr: float, mode: str, quantity: str) -> dict
     low = high = nan
     if len(means) >= 2:
         # A t-interval across seeds (one mean per trained model), clipped at 0 for totals.
-        from ltlsafe.verify.stats import mean_ci
+        from ltlsafe.stats import mean_ci
 
         across = mean_ci(means, 0.95)
         low, high = across.low, across.high

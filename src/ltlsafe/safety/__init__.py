@@ -9,11 +9,13 @@
 * :mod:`~ltlsafe.safety.wrappers` — :class:`LTLConstraint`, all of it as a
   ``gymnasium.Wrapper`` for any single environment and a labelling function.
 
-The batched form used for training lives in :mod:`ltlsafe.train.sb3`.
+:mod:`~ltlsafe.safety.layer` is all of it for N copies (:class:`ConstraintLayer`); the
+single-environment wrapper and the SB3 adapter (:mod:`ltlsafe.train.vec_env`) both use it.
 """
 
 from ltlsafe.safety.constraint import MODES, CostMonitor
 from ltlsafe.safety.lagrangian import LagrangeMultiplier
+from ltlsafe.safety.layer import ConstraintLayer, StepRecord
 from ltlsafe.safety.penalty import Penalty
 from ltlsafe.safety.product import ProductObservation
 from ltlsafe.safety.shield import Shield, ShieldResult
@@ -21,6 +23,7 @@ from ltlsafe.safety.wrappers import LTLConstraint
 
 __all__ = [
     "MODES",
+    "ConstraintLayer",
     "CostMonitor",
     "LTLConstraint",
     "LagrangeMultiplier",
@@ -28,4 +31,5 @@ __all__ = [
     "ProductObservation",
     "Shield",
     "ShieldResult",
+    "StepRecord",
 ]

@@ -24,10 +24,6 @@ from ltlsafe.errors import ConfigError, LabelError
 #: The constraint modes, in the order the docs list them.
 MODES: tuple[str, ...] = ("none", "penalty", "lagrangian", "shield")
 
-#: ``ltlsafe.logic.Verdict`` values (docs/contracts.md), kept here so that importing the
-#: safety layer does not compile anything.
-PENDING, SATISFIED, VIOLATED = 0, 1, 2
-
 
 class MonitorLike(Protocol):
     """The part of :class:`ltlsafe.logic.Monitor` the safety layer uses (docs/contracts.md)."""

@@ -22,17 +22,27 @@ import numpy as np
 
 from ltlsafe.errors import ConfigError
 
+#: OmniSafe's defaults (REFERENCE.md): initial λ, its learning rate; and a hard constraint.
+DEFAULT_INITIAL = 0.001
+DEFAULT_LR = 0.035
+DEFAULT_COST_LIMIT = 0.0
+
 
 class LagrangeMultiplier:
     """The multiplier λ, its dual update and the reward shaping it implies.
 
     Args:
-        initial: Starting λ (≥ 0). OmniSafe's default is 0.001.
-        lr: Dual learning rate (≥ 0). OmniSafe's default is 0.035.
-        cost_limit: The budget ``d`` on the mean episode cost (≥ 0).
+        initial: Starting λ (≥ 0).
+        lr: Dual learning rate (≥ 0).
+        cost_limit: The budget ``d`` on the mean episode cost (≥ 0; 0 = a hard constraint).
     """
 
-    def __init__(self, initial: float, lr: float, cost_limit: float) -> None:
+    def __init__(
+        self,
+        initial: float = DEFAULT_INITIAL,
+        lr: float = DEFAULT_LR,
+        cost_limit: float = DEFAULT_COST_LIMIT,
+    ) -> None:
         for name, value in (
             ("lagrangian_init", initial),
             ("lagrangian_lr", lr),

@@ -38,9 +38,7 @@ from gymnasium import spaces
 from ltlsafe.errors import ConfigError, LabelError
 from ltlsafe.safety.constraint import CostMonitor, MonitorLike, check_mode, compile_spec
 from ltlsafe.safety.lagrangian import LagrangeMultiplier
-from ltlsafe.safety.penalty import Penalty
-from ltlsafe.safety.product import ProductObservation
-from ltlsafe.safety.shield import Shield
+from ltlsafe.safety.layer import ConstraintLayer
 
 #: ``(observation, action, info) → labels`` of the step just taken.
 Labelling = Callable[[Any, Any, Mapping[str, Any]], Mapping[str, Any]]
@@ -59,6 +57,9 @@ def info_labels(obs: Any, action: Any, info: Mapping[str, Any]) -> Mapping[str, 
 
 class LTLConstraint(gymnasium.Wrapper):  # type: ignore[type-arg]
     """Monitor an LTL spec on any Gymnasium env and enforce it by penalty, λ or shield.
+
+    The wrapper is the :class:`~ltlsafe.safety.layer.ConstraintLayer` with one copy: the
+    same monitor, shaping and shield as batched training.
 
     Args:
         env: The environment (``Discrete`` or ``MultiDiscrete`` actions for ``shield``).
@@ -91,89 +92,102 @@ class LTLConstraint(gymnasium.Wrapper):  # type: ignore[type-arg]
         self.mode = check_mode(mode)
         self.ltl_spec = spec if isinstance(spec, str) else ""
         monitor = compile_spec(spec) if isinstance(spec, str) else spec
-        self.cost_monitor = CostMonitor(monitor, 1)
         self.labelling: Labelling = labelling or info_labels
-        self.penalty = Penalty(penalty_coef) if mode == "penalty" else None
-        self.lagrangian = (
-            (lagrangian or LagrangeMultiplier(0.001, 0.035, 0.0)) if mode == "lagrangian" else None
-        )
         self._discrete = isinstance(env.action_space, spaces.Discrete)
-        self.shield: Shield | None = None
+        nvec, batched = None, None
         if mode == "shield":
-            if isinstance(env.action_space, spaces.Discrete):
-                nvec = [int(env.action_space.n)]
-            elif isinstance(env.action_space, spaces.MultiDiscrete):
-                nvec = [int(v) for v in np.asarray(env.action_space.nvec).reshape(-1)]
-            else:
-                raise ConfigError(
-                    f"mode 'shield' needs Discrete or MultiDiscrete actions; this environment "
-                    f"has {env.action_space}"
-                )
+            nvec = _sub_action_counts(env.action_space)
             predictor = predict_labels or _find_predictor(env)
             batched = _batched_predictor(predictor, self._discrete) if predictor else None
-            self.shield = Shield(nvec, batched, self.cost_monitor)
-        self.product: ProductObservation | None = None
-        if product_obs:
-            if not isinstance(env.observation_space, spaces.Box):
-                raise ConfigError(
-                    f"product_obs needs a Box observation space, got {env.observation_space}"
-                )
-            self.product = ProductObservation(self.cost_monitor.n_states)
-            self.observation_space = self.product.space(env.observation_space)
+        base = env.observation_space
+        if product_obs and not isinstance(base, spaces.Box):
+            raise ConfigError(f"product_obs needs a Box observation space, got {base}")
+        self.layer = ConstraintLayer(
+            monitor,
+            1,
+            mode=mode,
+            penalty_coef=penalty_coef,
+            lagrangian=lagrangian,
+            nvec=nvec,
+            predict_labels=batched,
+            product_obs=product_obs,
+        )
+        if product_obs and isinstance(base, spaces.Box):
+            self.observation_space = self.layer.observation_space(base)
         self.episode_cost = 0.0
-        self.interventions = 0
-        self.shield_failures = 0
+
+    @property
+    def cost_monitor(self) -> CostMonitor:
+        """The monitor state of the one copy."""
+        return self.layer.cost_monitor
+
+    @property
+    def lagrangian(self) -> LagrangeMultiplier | None:
+        """The multiplier in mode ``lagrangian``: call ``.update(mean_cost)`` between updates."""
+        return self.layer.lagrangian
+
+    @property
+    def interventions(self) -> int:
+        """Shield interventions since the wrapper was made."""
+        return self.layer.total_interventions
+
+    @property
+    def shield_failures(self) -> int:
+        """Steps on which the shield found no safe action."""
+        return self.layer.total_failures
 
     def _observe(self, obs: Any) -> Any:
-        if self.product is None:
+        if self.layer.product is None:
             return obs
-        return self.product.augment(np.asarray(obs, np.float32), self.cost_monitor.state[0])
+        return self.layer.observe(np.asarray(obs, np.float32)[None])[0]
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         """Reset the environment and the monitor."""
         obs, info = self.env.reset(**kwargs)
-        self.cost_monitor.reset()
+        self.layer.reset()
         self.episode_cost = 0.0
         return self._observe(obs), info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         """Step with the constraint; see the module docstring for the info keys."""
-        intervened = failed = False
-        if self.shield is not None:
-            arr = np.asarray(action, dtype=np.int64).reshape(1, -1)
-            result = self.shield.filter(arr)
-            intervened, failed = bool(result.intervened[0]), bool(result.failed[0])
-            if intervened:
-                chosen = result.actions[0]
-                action = (
-                    int(chosen[0]) if self._discrete else chosen.astype(np.asarray(action).dtype)
-                )
-            self.interventions += intervened
-            self.shield_failures += failed
+        executed = self.layer.filter_actions(np.asarray(action, dtype=np.int64).reshape(1, -1))
+        intervened, failed = bool(executed.intervened[0]), bool(executed.failed[0])
+        if intervened:
+            chosen = executed.actions[0]
+            action = int(chosen[0]) if self._discrete else chosen.astype(np.asarray(action).dtype)
         obs, reward, terminated, truncated, info = self.env.step(action)
         labels = self.labelling(obs, action, info)
-        batched = {k: np.asarray([v]) for k, v in labels.items()}
-        cost_arr, verdict = self.cost_monitor.step(batched)
-        cost = float(cost_arr[0])
-        r = float(reward)
-        if self.penalty is not None:
-            r = float(self.penalty.shape(np.asarray([r]), cost_arr)[0])
-        elif self.lagrangian is not None:
-            r = float(self.lagrangian.shape(np.asarray([r]), cost_arr)[0])
+        record = self.layer.after_step(
+            executed,
+            np.asarray([float(reward)]),
+            np.asarray([bool(terminated)]),
+            np.asarray([bool(truncated)]),
+            {k: np.asarray([v]) for k, v in labels.items()},
+        )
+        cost = float(record.cost[0])
         self.episode_cost += cost
         info = dict(info)
         info["cost"] = cost
-        info["ltl"] = int(verdict[0])
-        if self.shield is not None:
+        info["ltl"] = int(record.verdict[0])
+        if self.layer.shield is not None:
             info["shield_intervened"] = intervened
             info["shield_failed"] = failed
-        if terminated or truncated:
-            final = self.cost_monitor.monitor.final(
-                self.cost_monitor.state, truncated=np.asarray([bool(truncated and not terminated)])
-            )
-            info["ltl_final"] = int(np.asarray(final)[0])
+        if record.final_verdict is not None:
+            info["ltl_final"] = int(record.final_verdict[0])
             info["episode_cost"] = self.episode_cost
-        return self._observe(obs), r, bool(terminated), bool(truncated), info
+        observed = self._observe(obs)
+        return observed, float(record.reward[0]), bool(terminated), bool(truncated), info
+
+
+def _sub_action_counts(space: spaces.Space[Any]) -> list[int]:
+    """``[n]`` for ``Discrete(n)``, ``nvec`` for ``MultiDiscrete``; other spaces cannot be shielded."""
+    if isinstance(space, spaces.Discrete):
+        return [int(space.n)]
+    if isinstance(space, spaces.MultiDiscrete):
+        return [int(v) for v in np.asarray(space.nvec).reshape(-1)]
+    raise ConfigError(
+        f"mode 'shield' needs Discrete or MultiDiscrete actions; this environment has {space}"
+    )
 
 
 def _find_predictor(

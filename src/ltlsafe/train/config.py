@@ -24,17 +24,10 @@ from typing import Any
 
 import yaml
 
+from ltlsafe.envs.profile import EnvProfile, get_profile
 from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.safety.constraint import MODES
-
-#: Built-in environments: name → (gymnasium id, batched core class name in ltlsafe.envs).
-ENVIRONMENTS: dict[str, tuple[str, str]] = {
-    "serving": ("ltlsafe/ServingRobots-v0", "ServingRobotsCore"),
-    "nuclear": ("ltlsafe/NuclearPlant-v0", "NuclearPlantCore"),
-}
-
-#: The paper's safety requirement of each environment, used when ``spec`` is empty.
-DEFAULT_SPECS: dict[str, str] = {"serving": "G !collision", "nuclear": "G !exceed"}
+from ltlsafe.safety.lagrangian import DEFAULT_COST_LIMIT, DEFAULT_INITIAL, DEFAULT_LR
 
 
 @dataclass
@@ -42,13 +35,13 @@ class TrainConfig:
     """Everything that determines a training run (same config + seed → same results)."""
 
     env: str = "serving"
-    """Environment: ``serving`` (Serving Robots, paper §3.3.1) or ``nuclear`` (Nuclear Plant, §5)."""
+    """Environment: ``serving`` (Serving Robots, paper §3.3.1), ``nuclear`` (Nuclear Plant, §5), or another registered profile (a name or Gymnasium id)."""
 
     env_options: dict[str, Any] = field(default_factory=dict)
     """Options of the environment's core (e.g. ``max_steps``); validated by the environment."""
 
     spec: str = ""
-    """LTL safety spec over the environment's labels; empty = the paper's (``G !collision`` / ``G !exceed``)."""
+    """LTL safety spec over the environment's labels; empty = the environment's default (the paper's ``G !collision`` / ``G !exceed``)."""
 
     mode: str = "none"
     """Constraint mode: ``none`` (monitor only), ``penalty``, ``lagrangian`` or ``shield``."""
@@ -56,13 +49,13 @@ class TrainConfig:
     penalty_coef: float | None = None
     """Penalty per violation in mode ``penalty``; empty = the environment's default (serving 1.0, nuclear 0.01)."""
 
-    lagrangian_init: float = 0.001
+    lagrangian_init: float = DEFAULT_INITIAL
     """Initial Lagrange multiplier λ (≥ 0) in mode ``lagrangian`` (OmniSafe's default)."""
 
-    lagrangian_lr: float = 0.035
+    lagrangian_lr: float = DEFAULT_LR
     """Learning rate of λ: λ ← max(0, λ + lr·(mean episode cost − cost_limit)) before each PPO update."""
 
-    cost_limit: float = 0.0
+    cost_limit: float = DEFAULT_COST_LIMIT
     """Budget d on the mean cost per episode in mode ``lagrangian`` (0 = the spec is a hard constraint)."""
 
     shield_tiebreak: str = "policy"
@@ -172,30 +165,35 @@ class TrainConfig:
     # --- derived values -----------------------------------------------------------------
 
     @property
+    def profile(self) -> EnvProfile:
+        """The environment's profile (raises :class:`ConfigError` for an unknown ``env``)."""
+        return get_profile(self.env)
+
+    @property
     def resolved_spec(self) -> str:
         """The spec in use (the environment's default when ``spec`` is empty)."""
-        return self.spec.strip() or DEFAULT_SPECS.get(self.env, "")
+        return self.spec.strip() or self.profile.default_spec
 
     @property
     def env_id(self) -> str:
         """The Gymnasium id of the environment."""
-        return ENVIRONMENTS[self.env][0]
+        return self.profile.gym_id
 
     @property
     def resolved_penalty_coef(self) -> float:
         """The penalty coefficient in use (the environment's default when unset)."""
-        from ltlsafe.safety.penalty import default_coefficient
+        return self.profile.penalty_coef if self.penalty_coef is None else self.penalty_coef
 
-        return default_coefficient(self.env) if self.penalty_coef is None else self.penalty_coef
+    @property
+    def horizon(self) -> int:
+        """The environment's step limit under ``env_options``."""
+        return self.profile.horizon(self.env_options)
 
     # --- validation ---------------------------------------------------------------------
 
     def validate(self) -> None:
         """Check every field's range; raises :class:`ConfigError` naming the field."""
-        if self.env not in ENVIRONMENTS:
-            raise ConfigError(
-                f"env: unknown environment {self.env!r}; allowed: {', '.join(ENVIRONMENTS)}"
-            )
+        get_profile(self.env)  # an unknown environment names the known ones
         if self.mode not in MODES:
             close = difflib.get_close_matches(self.mode, MODES, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
@@ -263,14 +261,8 @@ class TrainConfig:
 
 def make_core(config: TrainConfig, num_envs: int | None = None) -> Any:
     """Instantiate the batched core of ``config.env`` with its options."""
-    import ltlsafe.envs as envs
-
-    cls = getattr(envs, ENVIRONMENTS[config.env][1])
     n = config.n_envs if num_envs is None else num_envs
-    try:
-        return cls(n, **config.env_options)
-    except TypeError as exc:  # an unknown keyword reaches the constructor
-        raise ConfigError(f"env_options: {exc}") from exc
+    return config.profile.make_core(n, config.env_options)
 
 
 def apply_overrides(data: Mapping[str, Any], overrides: Iterable[str]) -> dict[str, Any]:
@@ -285,15 +277,28 @@ def apply_overrides(data: Mapping[str, Any], overrides: Iterable[str]) -> dict[s
             value = yaml.safe_load(raw) if raw.strip() else ""
         except yaml.YAMLError as exc:
             raise ConfigError(f"--set {key}: cannot read value {raw!r}: {exc}") from exc
-        parts = key.split(".")
-        target = out
-        for part in parts[:-1]:
-            nxt = target.setdefault(part, {})
-            if not isinstance(nxt, dict):
-                raise ConfigError(f"--set {key}: {part!r} is not a mapping")
-            target = nxt
-        target[parts[-1]] = value
+        set_dotted(out, key, value, where=f"--set {key}")
     return out
+
+
+def set_dotted(target: dict[str, Any], key: str, value: Any, *, where: str = "") -> None:
+    """Set ``target["a"]["b"] = value`` for ``key == "a.b"``, creating mappings as needed.
+
+    An empty (``None``) intermediate becomes a mapping; any other non-mapping is an error.
+
+    Raises:
+        ConfigError: An intermediate key holds a value that is not a mapping.
+    """
+    parts = key.split(".")
+    node = target
+    for part in parts[:-1]:
+        child = node.get(part)
+        if child is None:
+            child = node[part] = {}
+        if not isinstance(child, dict):
+            raise ConfigError(f"{where or key}: {part!r} is not a mapping")
+        node = child
+    node[parts[-1]] = value
 
 
 def field_help() -> dict[str, str]:

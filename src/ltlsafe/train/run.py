@@ -6,7 +6,7 @@ constraint layer and SB3's PPO, trains, and writes (all atomically)::
 
     run_dir/config.json    the validated config (loads back with TrainConfig.from_dict)
     run_dir/run.json       package versions, final λ, wall time, throughput
-    run_dir/progress.csv   one row per rollout (ltlsafe.train.sb3.PROGRESS_COLUMNS)
+    run_dir/progress.csv   one row per rollout (ltlsafe.rundir.PROGRESS_COLUMNS)
     run_dir/model.zip      the SB3 PPO model
     run_dir/tb/            TensorBoard logs, when tensorboard is installed
 
@@ -23,7 +23,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ltlsafe import __version__, atomic
+from ltlsafe.rundir import RunDir
 from ltlsafe.train.config import TrainConfig, make_core
 
 #: Packages whose versions are recorded in ``run.json``.
@@ -86,27 +89,38 @@ def seed_everything(seed: int) -> None:
     set_random_seed(seed)
 
 
-def build_venv(config: TrainConfig, num_envs: int | None = None, seed: int | None = None) -> Any:
-    """The batched core of ``config`` behind the constraint layer, as an SB3 ``VecEnv``."""
+def build_layer(config: TrainConfig, core: Any) -> Any:
+    """The :class:`~ltlsafe.safety.layer.ConstraintLayer` of ``config`` for ``core``'s copies."""
     from ltlsafe.safety.constraint import compile_spec
     from ltlsafe.safety.lagrangian import LagrangeMultiplier
-    from ltlsafe.train.sb3 import ConstrainedVecEnv
+    from ltlsafe.safety.layer import ConstraintLayer
 
-    core = make_core(config, num_envs)
     lagrangian = None
     if config.mode == "lagrangian":
         lagrangian = LagrangeMultiplier(
             config.lagrangian_init, config.lagrangian_lr, config.cost_limit
         )
-    return ConstrainedVecEnv(
-        core,
+    return ConstraintLayer(
         compile_spec(config.resolved_spec),
+        int(core.num_envs),
         mode=config.mode,
         penalty_coef=config.resolved_penalty_coef,
         lagrangian=lagrangian,
+        nvec=np.asarray(core.single_action_space.nvec).reshape(-1),
+        predict_labels=getattr(core, "predict_labels", None),
         product_obs=config.product_obs,
-        seed=config.seed if seed is None else seed,
+        label_names=tuple(core.label_names),
         spec=config.resolved_spec,
+    )
+
+
+def build_venv(config: TrainConfig, num_envs: int | None = None, seed: int | None = None) -> Any:
+    """The batched core of ``config`` behind the constraint layer, as an SB3 ``VecEnv``."""
+    from ltlsafe.train.vec_env import ConstrainedVecEnv
+
+    core = make_core(config, num_envs)
+    return ConstrainedVecEnv(
+        core, build_layer(config, core), seed=config.seed if seed is None else seed
     )
 
 
@@ -159,18 +173,19 @@ def train(config: TrainConfig, run_dir: str | os.PathLike[str]) -> RunResult:
     config.validate()
     config.check_environment()
     out = Path(run_dir)
+    run = RunDir(out)
     out.mkdir(parents=True, exist_ok=True)
-    atomic.write_json(out / "config.json", config.to_dict())
+    atomic.write_json(run.config, config.to_dict())
 
     seed_everything(config.seed)
-    from ltlsafe.train.sb3 import ConstraintCallback
+    from ltlsafe.train.hooks import ConstraintCallback
 
     venv = build_venv(config)
     tb = str(out / "tb") if config.tensorboard and _tensorboard_available() else None
     model = make_ppo(config, venv, tensorboard_log=tb)
     if config.mode == "shield" and config.shield_tiebreak == "policy":
         venv.set_policy(model.policy)
-    callback = ConstraintCallback(venv, out / "progress.csv")
+    callback = ConstraintCallback(venv, run.progress)
     start = time.perf_counter()
     model.learn(
         total_timesteps=config.total_timesteps,
@@ -179,7 +194,7 @@ def train(config: TrainConfig, run_dir: str | os.PathLike[str]) -> RunResult:
         tb_log_name="ppo",
     )
     seconds = time.perf_counter() - start
-    model_path = out / "model.zip"
+    model_path = run.model
     with atomic.atomic_path(model_path) as tmp, open(tmp, "wb") as fh:
         model.save(fh)
     final_lambda = venv.lagrangian.value if venv.lagrangian is not None else None
@@ -191,11 +206,11 @@ def train(config: TrainConfig, run_dir: str | os.PathLike[str]) -> RunResult:
         seconds=seconds,
         steps_per_second=timesteps / max(seconds, 1e-9),
         final_lambda=final_lambda,
-        interventions=int(venv.total_interventions),
-        shield_failures=int(venv.total_failures),
+        interventions=int(venv.layer.total_interventions),
+        shield_failures=int(venv.layer.total_failures),
     )
     atomic.write_json(
-        out / "run.json",
+        run.run_info,
         {
             "versions": package_versions(),
             "timesteps": timesteps,

@@ -40,7 +40,7 @@ import numpy as np
 import pandas as pd
 
 from ltlsafe.errors import ConfigError
-from ltlsafe.verify.trajectories import trajectory_columns
+from ltlsafe.rundir.trajectories import trajectory_columns
 
 #: A user abstraction: the trajectory table → one integer key per row.
 KeyFunction = Callable[[pd.DataFrame], np.ndarray]

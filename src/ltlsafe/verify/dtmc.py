@@ -1,4 +1,4 @@
-"""The DTMC type every checker takes, its validation, and PRISM file readers/writers.
+"""The DTMC type every checker takes, and its validation.
 
 A :class:`DTMC` is a row-stochastic sparse matrix, an initial distribution, Boolean labels
 and non-negative *state* rewards (earned when a state is left, the PRISM/Storm convention for
@@ -6,31 +6,19 @@ and non-negative *state* rewards (earned when a state is left, the PRISM/Storm c
 neither that rows sum to one (stormpy #337) nor that rewards are non-negative (stormpy #30),
 and a silently wrong chain gives silently wrong probabilities.
 
-Files:
-
-* PRISM explicit: ``.tra`` (``states transitions`` then ``i j p``), ``.lab`` (``0="init"
-  1="done"`` then ``i: 0 1``), ``.srew`` (``states nonzeros`` then ``i r``, one reward
-  structure per file, named by a ``# Reward structure "name"`` header as PRISM 4.8+ writes).
-  The ``init`` label carries only a *set*, so a DTMC whose initial distribution is not
-  uniform on its support cannot be written exactly; call :meth:`DTMC.with_start_state` first.
-* PRISM language (``.pm`` + ``.props``): one command per state; for people and for PRISM.
-  Parsing it is super-linear in Storm (REFERENCE.md: 10^5 states took minutes), so checkers
-  never build models from it.
+PRISM files (explicit ``.tra``/``.lab``/``.srew`` and PRISM-language ``.pm``/``.props``) are
+read and written by :mod:`ltlsafe.verify.prism_files`.
 """
 
 from __future__ import annotations
 
-import os
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
-from ltlsafe import atomic
 from ltlsafe.errors import LtlsafeError
 
 ROW_SUM_TOLERANCE = 1e-9
@@ -40,7 +28,6 @@ RESERVED_LABELS = ("init", "deadlock")
 """PRISM defines these itself; a DTMC's own labels may not use them."""
 
 _NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
-_PathLike = str | os.PathLike[str]
 
 
 class DTMCError(LtlsafeError, ValueError):
@@ -58,15 +45,6 @@ def _check_name(kind: str, name: str) -> None:
             f"label name {name!r} is reserved by PRISM ({', '.join(RESERVED_LABELS)}); "
             "the initial states are given by `initial`"
         )
-
-
-@dataclass(frozen=True)
-class ExplicitFiles:
-    """Paths written by :meth:`DTMC.write_prism_explicit`."""
-
-    tra: Path
-    lab: Path
-    srew: dict[str, Path]
 
 
 class DTMC:
@@ -358,362 +336,3 @@ class DTMC:
         return all(
             np.allclose(v, other.rewards[k], rtol=0, atol=atol) for k, v in self.rewards.items()
         )
-
-    # ------------------------------------------------------------------ PRISM explicit
-    def _require_set_initial(self, what: str) -> None:
-        support = self.initial_states
-        if not np.allclose(self.initial[support], 1.0 / support.size, rtol=0, atol=1e-12):
-            raise DTMCError(
-                f"{what} can only express a set of initial states (uniform), but this DTMC's "
-                "initial distribution is not uniform on its support; call "
-                "dtmc.with_start_state() first (step-bounded properties then shift by one)"
-            )
-
-    def write_prism_explicit(self, stem: _PathLike, *, headers: bool = True) -> ExplicitFiles:
-        """Write ``stem.tra``, ``stem.lab`` and ``stem.<reward>.srew`` (one per reward).
-
-        Probabilities are written with 17 significant digits, so reading them back gives
-        the same floats.
-
-        Args:
-            stem: path prefix of the files.
-            headers: start each ``.srew`` with a ``# Reward structure "name"`` comment
-                (PRISM >= 4.8 style; turn off for older readers).
-
-        Raises:
-            DTMCError: if the initial distribution is not uniform on its support.
-        """
-        self._require_set_initial("PRISM's .lab file")
-        stem = Path(stem)
-        tra, lab = stem.with_name(stem.name + ".tra"), stem.with_name(stem.name + ".lab")
-        atomic.write_text(tra, self.tra_text())
-        atomic.write_text(lab, self.lab_text())
-        srew: dict[str, Path] = {}
-        for name in self.rewards:
-            path = stem.with_name(f"{stem.name}.{name}.srew")
-            atomic.write_text(path, self.srew_text(name, header=headers))
-            srew[name] = path
-        return ExplicitFiles(tra=tra, lab=lab, srew=srew)
-
-    def tra_text(self) -> str:
-        """The ``.tra`` file contents."""
-        m = self.transitions
-        rows = np.repeat(np.arange(self.n_states), np.diff(m.indptr))
-        body = _format_columns(rows, m.indices, m.data)
-        return f"{self.n_states} {self.n_transitions}\n{body}"
-
-    def lab_text(self) -> str:
-        """The ``.lab`` file contents (``init`` is label 0)."""
-        names = ["init", *self.labels]
-        header = " ".join(f'{i}="{name}"' for i, name in enumerate(names))
-        masks = [self.initial > 0, *self.labels.values()]
-        matrix = np.stack(masks, axis=1)
-        lines = [header]
-        for state in np.flatnonzero(matrix.any(axis=1)):
-            ids = " ".join(str(i) for i in np.flatnonzero(matrix[state]))
-            lines.append(f"{state}: {ids}")
-        return "\n".join(lines) + "\n"
-
-    def srew_text(self, name: str, *, header: bool = True) -> str:
-        """The ``.srew`` file for reward structure ``name`` (non-zero entries only)."""
-        values = self.rewards[name]
-        nz = np.flatnonzero(values)
-        body = _format_columns(nz, None, values[nz])
-        top = f'# Reward structure "{name}"\n# State rewards\n' if header else ""
-        return f"{top}{self.n_states} {nz.size}\n{body}"
-
-    @classmethod
-    def from_prism_explicit(
-        cls,
-        tra: _PathLike,
-        lab: _PathLike,
-        srew: _PathLike | Sequence[_PathLike] | Mapping[str, _PathLike] | None = None,
-    ) -> DTMC:
-        """Read PRISM explicit files as PRISM reads them.
-
-        Args:
-            tra: the transitions file.
-            lab: the labels file; its ``init`` label gives the initial states (uniform over
-                them); ``deadlock`` is dropped (PRISM recomputes it).
-            srew: one ``.srew`` path, several, or a mapping name → path. A file's reward
-                name is the mapping key, else its ``# Reward structure "name"`` header, else
-                the file name's middle part (``m.steps.srew`` → ``steps``), else ``reward``.
-
-        Raises:
-            DTMCError: naming the file and line that is malformed.
-        """
-        matrix = _read_tra(Path(tra))
-        n = matrix.shape[0]
-        initial_mask, labels = _read_lab(Path(lab), n)
-        if not initial_mask.any():
-            raise DTMCError(f'{lab}: no state has the "init" label; PRISM needs an initial state')
-        initial = initial_mask / initial_mask.sum()
-        rewards: dict[str, np.ndarray] = {}
-        items: list[tuple[str | None, Path]]
-        if srew is None:
-            items = []
-        elif isinstance(srew, Mapping):
-            items = [(str(k), Path(v)) for k, v in srew.items()]
-        elif isinstance(srew, (str, os.PathLike)):
-            items = [(None, Path(srew))]
-        else:
-            items = [(None, Path(p)) for p in srew]
-        for given, path in items:
-            name, values = _read_srew(path, n)
-            name = given or name
-            if name in rewards:
-                raise DTMCError(f"{path}: reward structure {name!r} given twice")
-            rewards[name] = values
-        try:
-            return cls(matrix, initial, labels, rewards)
-        except DTMCError as exc:
-            raise DTMCError(f"{tra}: {exc}") from None
-
-    # ------------------------------------------------------------------ PRISM language
-    def to_prism_language(self) -> str:
-        """The chain as a PRISM-language DTMC module (one command per state).
-
-        Raises:
-            DTMCError: if the initial distribution is not uniform on its support.
-        """
-        self._require_set_initial("a PRISM-language file")
-        n = self.n_states
-        m = self.transitions
-        init = self.initial_states
-        lines = ["// Generated by ltlsafe: one command per state.", "dtmc", ""]
-        if init.size == 1:
-            lines += ["module chain", f"  s : [0..{n - 1}] init {int(init[0])};"]
-        else:
-            lines += ["module chain", f"  s : [0..{n - 1}];"]
-        for state in range(n):
-            lo, hi = m.indptr[state], m.indptr[state + 1]
-            updates = " + ".join(
-                f"{_fmt(p)} : (s'={int(j)})" for j, p in zip(m.indices[lo:hi], m.data[lo:hi])
-            )
-            lines.append(f"  [] s={state} -> {updates};")
-        lines += ["endmodule", ""]
-        if init.size > 1:
-            lines += ["init", "  " + _state_set(init), "endinit", ""]
-        for name, mask in self.labels.items():
-            lines.append(f'label "{name}" = {_state_set(np.flatnonzero(mask))};')
-        lines.append("")
-        for name, values in self.rewards.items():
-            lines.append(f'rewards "{name}"')
-            for rs in np.flatnonzero(values):
-                lines.append(f"  s={int(rs)} : {_fmt(values[rs])};")
-            if not values.any():  # PRISM rejects an empty rewards block
-                lines.append("  true : 0;")
-            lines += ["endrewards", ""]
-        return "\n".join(lines)
-
-    def write_prism_language(
-        self, pm: _PathLike, props: _PathLike | None = None, properties: Sequence[str] = ()
-    ) -> None:
-        """Write the ``.pm`` model and (if ``props`` is given) the properties, one a line."""
-        atomic.write_text(pm, self.to_prism_language())
-        if props is not None:
-            atomic.write_text(props, "".join(f"{p}\n" for p in properties))
-
-
-# ---------------------------------------------------------------------- formatting helpers
-def _fmt(value: float) -> str:
-    return repr(float(value))
-
-
-def _state_set(states: np.ndarray) -> str:
-    if states.size == 0:
-        return "false"
-    return " | ".join(f"s={int(s)}" for s in states)
-
-
-def _format_columns(rows: np.ndarray, cols: np.ndarray | None, values: np.ndarray) -> str:
-    # repr of a Python float is the shortest text that reads back as the same float
-    if cols is None:
-        return "".join(f"{r} {v!r}\n" for r, v in zip(rows.tolist(), values.tolist()))
-    return "".join(
-        f"{r} {c} {v!r}\n" for r, c, v in zip(rows.tolist(), cols.tolist(), values.tolist())
-    )
-
-
-# ---------------------------------------------------------------------- readers
-def _data_lines(path: Path) -> list[tuple[int, str]]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise DTMCError(f"cannot read {path}: {exc.strerror or exc}") from None
-    return [
-        (i + 1, line.strip())
-        for i, line in enumerate(text.splitlines())
-        if line.strip() and not line.lstrip().startswith("#")
-    ]
-
-
-def _header(path: Path, lines: list[tuple[int, str]], what: str) -> tuple[int, int]:
-    if not lines:
-        raise DTMCError(f"{path}: empty file; expected a first line '{what}'")
-    lineno, text = lines[0]
-    parts = text.split()
-    if len(parts) != 2 or not all(p.isdigit() for p in parts):
-        raise DTMCError(f"{path}:{lineno}: expected '{what}' (two integers), got {text!r}")
-    return int(parts[0]), int(parts[1])
-
-
-def _first_data_line(path: Path) -> list[tuple[int, str]]:
-    """The header line alone (as ``_data_lines`` would give it), without reading the rest."""
-    try:
-        with path.open(encoding="utf-8") as f:
-            for i, line in enumerate(f):
-                if line.strip() and not line.lstrip().startswith("#"):
-                    return [(i + 1, line.strip())]
-    except OSError as exc:
-        raise DTMCError(f"cannot read {path}: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise DTMCError(f"cannot read {path}: not a UTF-8 text file") from None
-    return []
-
-
-def _read_tra(path: Path) -> sp.csr_array:
-    first = _first_data_line(path)
-    n, m = _header(path, first, "states transitions")
-    fast = _fast_table(path, first[0][0], (np.int64, np.int64, np.float64)) if m else None
-    if fast is not None and fast[0].size == m:
-        rows, cols, vals = fast
-        if min(rows.min(), cols.min()) >= 0 and max(rows.max(), cols.max()) < n:
-            return sp.csr_array((vals, (rows, cols)), shape=(n, n))
-    # Slow path, line by line, to name the offending line.
-    lines = _data_lines(path)
-    body = lines[1:]
-    if len(body) != m:
-        raise DTMCError(f"{path}: header says {m} transitions, file has {len(body)}")
-    rows = np.empty(m, dtype=np.int64)
-    cols = np.empty(m, dtype=np.int64)
-    vals = np.empty(m, dtype=np.float64)
-    for k, (lineno, text) in enumerate(body):
-        parts = text.split()
-        try:
-            if len(parts) != 3:
-                raise ValueError
-            rows[k], cols[k], vals[k] = int(parts[0]), int(parts[1]), float(parts[2])
-        except ValueError:
-            raise DTMCError(
-                f"{path}:{lineno}: expected 'source target probability', got {text!r}"
-            ) from None
-        if not (0 <= rows[k] < n and 0 <= cols[k] < n):
-            raise DTMCError(f"{path}:{lineno}: state index out of range 0..{n - 1} in {text!r}")
-    return sp.csr_array((vals, (rows, cols)), shape=(n, n))
-
-
-def _fast_table(path: Path, skip: int, dtypes: tuple[type, ...]) -> tuple[np.ndarray, ...] | None:
-    """The data lines after ``skip`` lines as columns, or None if anything looks off.
-
-    pandas' C parser reads millions of lines per second; on any irregularity the caller
-    falls back to the line-by-line reader, which names the offending line.
-    """
-    import pandas as pd
-
-    try:
-        frame = pd.read_csv(
-            path,
-            sep=r"\s+",
-            header=None,
-            skiprows=skip,
-            comment="#",
-            dtype={i: t for i, t in enumerate(dtypes)},
-            engine="c",
-        )
-    except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError, OverflowError):
-        return None
-    if frame.shape[1] != len(dtypes) or frame.isna().to_numpy().any():
-        return None
-    return tuple(frame[i].to_numpy() for i in range(len(dtypes)))
-
-
-_LAB_HEADER = re.compile(r'\s*(\d+)\s*=\s*"([^"]*)"')
-
-
-def _read_lab(path: Path, n: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    lines = _data_lines(path)
-    if not lines:
-        raise DTMCError(f'{path}: empty file; expected a first line like 0="init" 1="done"')
-    lineno, header = lines[0]
-    names: dict[int, str] = {}
-    pos = 0
-    while pos < len(header):
-        match = _LAB_HEADER.match(header, pos)
-        if not match:
-            if header[pos:].strip() == "":
-                break
-            raise DTMCError(f'{path}:{lineno}: expected index="name" pairs, got {header[pos:]!r}')
-        names[int(match.group(1))] = match.group(2)
-        pos = match.end()
-    if "init" not in names.values():
-        raise DTMCError(f'{path}:{lineno}: no "init" label in the header {header!r}')
-    masks = {i: np.zeros(n, dtype=bool) for i in names}
-    for lineno, text in lines[1:]:
-        state_text, sep, ids_text = text.partition(":")
-        try:
-            if not sep:
-                raise ValueError
-            state = int(state_text)
-            ids = [int(x) for x in ids_text.split()]
-        except ValueError:
-            raise DTMCError(f"{path}:{lineno}: expected 'state: label ids', got {text!r}") from None
-        if not 0 <= state < n:
-            raise DTMCError(f"{path}:{lineno}: state {state} out of range 0..{n - 1}")
-        for i in ids:
-            if i not in masks:
-                raise DTMCError(f"{path}:{lineno}: label index {i} is not in the header")
-            masks[i][state] = True
-    initial = np.zeros(n, dtype=bool)
-    labels: dict[str, np.ndarray] = {}
-    for i, name in names.items():
-        if name == "init":
-            initial = masks[i]
-        elif name != "deadlock":
-            _check_name("label", name)
-            labels[name] = masks[i]
-    return initial, labels
-
-
-_REWARD_HEADER = re.compile(r'#\s*Reward structure\s+"([^"]*)"')
-
-
-def _read_srew(path: Path, n: int) -> tuple[str, np.ndarray]:
-    first = _first_data_line(path)
-    name = None
-    with path.open(encoding="utf-8") as f:  # the name header comes before the data
-        for raw in f:
-            match = _REWARD_HEADER.match(raw.strip())
-            if match:
-                name = match.group(1)
-                break
-            if raw.strip() and not raw.lstrip().startswith("#"):
-                break
-    if not name:
-        parts = path.name.split(".")
-        name = parts[-2] if len(parts) >= 3 else "reward"
-    _check_name("reward", name)
-    states, nz = _header(path, first, "states nonzeros")
-    if states != n:
-        raise DTMCError(f"{path}: header says {states} states, the .tra file has {n}")
-    values = np.zeros(n)
-    fast = _fast_table(path, first[0][0], (np.int64, np.float64)) if nz else None
-    if fast is not None and fast[0].size == nz and fast[0].min() >= 0 and fast[0].max() < n:
-        values[fast[0]] = fast[1]
-        return name, values
-    lines = _data_lines(path)
-    body = lines[1:]
-    if len(body) != nz:
-        raise DTMCError(f"{path}: header says {nz} non-zero rewards, file has {len(body)}")
-    for lineno, text in body:
-        parts = text.split()
-        try:
-            if len(parts) != 2:
-                raise ValueError
-            state, value = int(parts[0]), float(parts[1])
-        except ValueError:
-            raise DTMCError(f"{path}:{lineno}: expected 'state reward', got {text!r}") from None
-        if not 0 <= state < n:
-            raise DTMCError(f"{path}:{lineno}: state {state} out of range 0..{n - 1}")
-        values[state] = value
-    return name, values

@@ -10,22 +10,19 @@ the empirical distribution of the episodes' first states.
 
 Rewards (state rewards, earned when a state is left) are the *mean* of the recorded
 per-step quantity over the visits of the abstract state; absorbing states earn 0:
-
-``steps``       1 per abstract state
-``cost``        the ``cost`` column (monitor violations)
-``collisions``  ``label:collision`` as 0/1 (when recorded)
-``battery``     the ``battery_used`` extra (when recorded)
-``radiation``   the ``radiation`` extra (when recorded)
+``steps`` (1 per abstract state), ``cost`` (the ``cost`` column: monitor violations), and
+the environment's reward structures (its profile's ``rewards``: name → recorded column,
+e.g. ``battery`` → ``battery_used``, ``collisions`` → ``label:collision`` as 0/1).
 
 Why the mean: under the empirical chain the expected number of visits to state ``s`` is
 exactly ``N_s / E`` (``N_s`` visits recorded in ``E`` episodes; see
 :func:`build_dtmc_from_trajectories`), so the expected total of a reward equals
 ``Σ_s N_s/E · mean_s = (sum over all steps) / E`` — the sample mean of the episode totals.
 
-Labels: ``done``, ``cut``; ``collision`` and ``exceed`` and every recorded Boolean
-``label:<name>`` (a state carries a label when *any* of its visits had it — conservative
-for safety labels, and the only rule under which ``P=? [G !"collision"]`` cannot hide a
-recorded collision); ``violated`` when the monitor verdict after any visit was
+Labels: ``done``, ``cut``; every recorded Boolean ``label:<name>`` (by the label rule; a
+*safety* label — the profile's ``safety_labels`` — when *any* of its visits had it, the only
+rule under which ``P=? [G !"collision"]`` cannot hide a recorded collision, and present
+even when never recorded); ``violated`` when the monitor verdict after any visit was
 ``VIOLATED``. Numeric labels (``min_dist``, …) are not DTMC labels. Label names that are
 not PRISM identifiers are rewritten (invalid characters → ``_``).
 
@@ -37,6 +34,7 @@ from __future__ import annotations
 import math
 import re
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -45,18 +43,16 @@ import pandas as pd
 import scipy.sparse as sp
 
 from ltlsafe.errors import LtlsafeError
+from ltlsafe.logic.monitor import Verdict
+from ltlsafe.rundir.trajectories import (
+    TrajectoryColumns,
+    episode_starts,
+    trajectory_columns,
+    validate_trajectories,
+)
 from ltlsafe.verify.abstraction import Abstraction, AbstractKeys, KeyFunction, parse_abstraction
 from ltlsafe.verify.dtmc import DTMC
-from ltlsafe.verify.trajectories import episode_starts, trajectory_columns, validate_trajectories
 
-VIOLATED = 2  # ltlsafe.logic.Verdict.VIOLATED (kept literal: no logic import needed here)
-#: Reward structure name → the trajectory column averaged per state.
-REWARD_COLUMNS = {
-    "cost": "cost",
-    "collisions": "label:collision",
-    "battery": "battery_used",
-    "radiation": "radiation",
-}
 LABEL_RULES = ("any", "majority", "all")
 
 
@@ -145,6 +141,8 @@ def build_dtmc_from_trajectories(
     atoms: tuple[str, ...] | None = None,
     label_rule: str = "any",
     validate: bool = True,
+    rewards: Mapping[str, str] | None = None,
+    safety_labels: Sequence[str] = (),
 ) -> TrajectoryDTMC:
     """Build the empirical DTMC of ``df`` under ``abstraction``.
 
@@ -164,14 +162,18 @@ def build_dtmc_from_trajectories(
     states creates paths no episode took.
 
     Args:
-        df: a trajectory table (see :mod:`ltlsafe.verify.trajectories`).
+        df: a trajectory table (see :mod:`ltlsafe.rundir.trajectories`).
         abstraction: ``"exact"``, ``"round:D"``, ``"grid:CELL[@DIMS]"``, ``"labels"``, a
             callable ``df -> keys`` or an :class:`Abstraction`.
         atoms: the spec's atoms, for the ``labels`` abstraction.
         label_rule: when an abstract state carries a recorded label: ``"any"`` visit
-            (default), ``"majority"`` of visits, or ``"all"`` visits. ``collision``,
-            ``exceed`` and ``violated`` always use ``"any"``.
+            (default), ``"majority"`` of visits, or ``"all"`` visits. Safety labels and
+            ``violated`` always use ``"any"``.
         validate: check the schema first (skip only for tables already validated).
+        rewards: reward structure name → recorded column averaged per state (the
+            environment profile's ``rewards``), besides ``steps`` and ``cost``; columns the
+            table lacks are skipped.
+        safety_labels: labels that use the ``"any"`` rule and exist even when unrecorded.
 
     Returns:
         The DTMC and how it was built.
@@ -190,14 +192,51 @@ def build_dtmc_from_trajectories(
     keys = abst.keys(df)
     codes = keys.codes
     k = keys.n_keys
+    starts = episode_starts(df)
+    terminated_last = df["terminated"].to_numpy(dtype=bool)[np.r_[starts[1:] - 1, len(df) - 1]]
+    transitions, counts, visits = _transitions(codes, k, starts, terminated_last)
+
+    first_states, first_counts = np.unique(codes[starts], return_counts=True)
+    initial = np.zeros(k + 2)
+    initial[first_states] = first_counts / len(starts)
+    columns = {"cost": "cost", **(rewards or {})}
+    state_rewards = _state_rewards(df, codes, visits, k, columns)
+    labels = _state_labels(df, groups, codes, visits, k, label_rule, tuple(safety_labels))
+
+    # state_keys stay off the DTMC: building 10^6 key records costs more than the chain;
+    # TrajectoryDTMC.state_table() reads states back on demand.
+    # Valid by construction, so the O(nnz) re-validation is skipped (shapes and names are
+    # still checked): the matrix is canonical (sum_duplicates sorts; the self-loops of done
+    # and cut are the only entries of the last two rows); every row is non-empty (each
+    # abstract state was visited, so it has a counted successor) with positive finite
+    # entries counts/visits summing to 1 up to rounding (a row's counts sum to its visits:
+    # every visit has exactly one successor); initial = episode-start counts / episodes;
+    # reward means of non-negative columns with a finite total (checked in _state_rewards)
+    # are finite and non-negative. tests/verify/test_from_trajectories.py runs the full
+    # validation on built chains to keep this honest.
+    dtmc = DTMC._from_trusted_parts(transitions, initial, labels, state_rewards, counts=counts)
+    seconds = time.perf_counter() - start_time
+    info = {
+        "abstraction": abst.name,
+        "states": k + 2,
+        "abstract_states": k,
+        "transitions": dtmc.n_transitions,
+        "episodes": len(starts),
+        "steps": len(df),
+        "label_rule": label_rule,
+        "build_seconds": seconds,
+    }
+    return TrajectoryDTMC(dtmc, keys, abst, len(starts), len(df), visits, seconds, info)
+
+
+def _transitions(
+    codes: np.ndarray, k: int, starts: np.ndarray, terminated_last: np.ndarray
+) -> tuple[sp.csr_array, sp.csr_array, np.ndarray]:
+    """``(probabilities, counts, visits)`` over the ``k`` abstract states plus done and cut."""
     done, cut = k, k + 1
     n_states = k + 2
-    n_rows = len(df)
-
-    starts = episode_starts(df)
-    n_episodes = len(starts)
+    n_rows = len(codes)
     last = np.r_[starts[1:] - 1, n_rows - 1]  # each episode's last row
-    terminated_last = df["terminated"].to_numpy(dtype=bool)[last]
     # Successor of each row: the next row's state, or done/cut after an episode's last row.
     succ = np.empty(n_rows, dtype=np.int64)
     succ[:-1] = codes[1:]
@@ -212,7 +251,7 @@ def build_dtmc_from_trajectories(
     visits = np.zeros(n_states, dtype=np.float64)
     visits[:k] = np.bincount(codes, minlength=k)
     visits[done] = float(np.count_nonzero(terminated_last))
-    visits[cut] = float(n_episodes - visits[done])
+    visits[cut] = float(len(starts) - visits[done])
     # Probabilities = counts / visits (every visit has exactly one counted successor, so a
     # row's counts sum to its visits); the two empty rows (done, cut) get their self-loops
     # spliced into the CSR arrays directly (cheaper than a sparse addition).
@@ -226,22 +265,24 @@ def build_dtmc_from_trajectories(
     indptr = np.r_[counts.indptr[: k + 1], counts.indptr[k] + 1, counts.indptr[k] + 2]
     transitions = sp.csr_array((data, indices, indptr), shape=(n_states, n_states))
     transitions.has_canonical_format = True  # sorted, unique by construction (see above)
+    return transitions, counts, visits
 
-    first_states, first_counts = np.unique(codes[starts], return_counts=True)
-    initial = np.zeros(n_states)
-    initial[first_states] = first_counts / n_episodes
 
+def _state_rewards(
+    df: pd.DataFrame, codes: np.ndarray, visits: np.ndarray, k: int, columns: Mapping[str, str]
+) -> dict[str, np.ndarray]:
+    """``steps`` and each recorded column's per-state mean (0 on the absorbing states)."""
     rewards: dict[str, np.ndarray] = {}
-    steps = np.empty(n_states)
+    steps = np.empty(k + 2)
     steps[:k] = 1.0
     steps[k:] = 0.0
     rewards["steps"] = steps
-    for name, column in REWARD_COLUMNS.items():
+    for name, column in columns.items():
         if column not in df.columns:
             continue
         raw = df[column].to_numpy()
         # np.empty + explicit zeros for the absorbing states: _state_means fills the rest.
-        r = np.empty(n_states)
+        r = np.empty(k + 2)
         r[k:] = 0.0
         if raw.dtype.kind == "b":
             _state_means(codes, raw, visits[:k], r[:k])
@@ -266,81 +307,39 @@ def build_dtmc_from_trajectories(
             )
         _state_means(codes, values, visits[:k], r[:k])
         rewards[name] = r
+    return rewards
 
+
+def _state_labels(
+    df: pd.DataFrame,
+    groups: TrajectoryColumns,
+    codes: np.ndarray,
+    visits: np.ndarray,
+    k: int,
+    label_rule: str,
+    safety_labels: tuple[str, ...],
+) -> dict[str, np.ndarray]:
+    """Recorded Boolean labels per state, ``violated``, ``done``/``cut`` and the safety labels."""
+    n_states = k + 2
     labels: dict[str, np.ndarray] = {}
-    done_mask = np.zeros(n_states, dtype=bool)
-    done_mask[done] = True
-    cut_mask = np.zeros(n_states, dtype=bool)
-    cut_mask[cut] = True
     for column in groups.labels:
         if df[column].dtype.kind != "b":
             continue  # numeric signals are not DTMC labels
         name = prism_label_name(column[len("label:") :])
         if name in ("done", "cut"):
             continue  # the absorbing states own these names
-        rule = "any" if name in ("collision", "exceed") else label_rule
+        rule = "any" if name in safety_labels else label_rule
         mask = np.zeros(n_states, dtype=bool)
         mask[:k] = _state_flags(codes, df[column].to_numpy(), visits[:k], rule)
         labels[name] = mask
     violated = np.zeros(n_states, dtype=bool)
-    violated[:k] = _state_flags(codes, df["verdict"].to_numpy() == VIOLATED, visits[:k], "any")
+    verdicts = df["verdict"].to_numpy() == Verdict.VIOLATED
+    violated[:k] = _state_flags(codes, verdicts, visits[:k], "any")
     labels["violated"] = violated
-    labels["done"] = done_mask
-    labels["cut"] = cut_mask
-    for name in ("collision", "exceed"):
+    labels["done"] = np.zeros(n_states, dtype=bool)
+    labels["done"][k] = True
+    labels["cut"] = np.zeros(n_states, dtype=bool)
+    labels["cut"][k + 1] = True
+    for name in safety_labels:
         labels.setdefault(name, np.zeros(n_states, dtype=bool))
-
-    # state_keys stay off the DTMC: building 10^6 key records costs more than the chain;
-    # TrajectoryDTMC.state_table() reads states back on demand.
-    # Valid by construction, so the O(nnz) re-validation is skipped (shapes and names are
-    # still checked): the matrix is canonical (sum_duplicates sorts; the self-loops of done
-    # and cut are the only entries of the last two rows); every row is non-empty (each
-    # abstract state was visited, so it has a counted successor) with positive finite
-    # entries counts/visits summing to 1 up to rounding (a row's counts sum to its visits:
-    # every visit has exactly one successor); initial = episode-start counts / episodes;
-    # reward means of non-negative columns with a finite total (checked above) are finite
-    # and non-negative. tests/verify/test_from_trajectories.py runs the full validation on
-    # built chains to keep this honest.
-    dtmc = DTMC._from_trusted_parts(transitions, initial, labels, rewards, counts=counts)
-    seconds = time.perf_counter() - start_time
-    info = {
-        "abstraction": abst.name,
-        "states": n_states,
-        "abstract_states": k,
-        "transitions": dtmc.n_transitions,
-        "episodes": n_episodes,
-        "steps": n_rows,
-        "label_rule": label_rule,
-        "build_seconds": seconds,
-    }
-    return TrajectoryDTMC(dtmc, keys, abst, n_episodes, n_rows, visits, seconds, info)
-
-
-def monte_carlo_targets(df: pd.DataFrame) -> dict[str, np.ndarray]:
-    """Per-episode totals of the quantities the default properties estimate.
-
-    Returns a dict of ``(E,)`` arrays: ``steps`` (episode length), ``terminated`` (bool),
-    ``collisions`` (collision steps), ``collision_free`` (bool), ``cost``, and ``battery`` /
-    ``radiation`` / ``exceed`` / ``violated`` when recorded. Vectorised with ``np.add.reduceat``.
-    """
-    starts = episode_starts(df)
-    n = len(df)
-    last = np.r_[starts[1:] - 1, n - 1]
-    out: dict[str, np.ndarray] = {
-        "steps": np.diff(np.r_[starts, n]).astype(np.float64),
-        "terminated": df["terminated"].to_numpy(dtype=bool)[last],
-        "cost": np.add.reduceat(df["cost"].to_numpy(dtype=np.float64), starts),
-    }
-    violated = (df["verdict"].to_numpy() == VIOLATED).astype(np.float64)
-    out["violated"] = np.add.reduceat(violated, starts) > 0
-    if "label:collision" in df.columns:
-        c = df["label:collision"].to_numpy().astype(np.float64)
-        out["collisions"] = np.add.reduceat(c, starts)
-        out["collision_free"] = out["collisions"] == 0
-    if "label:exceed" in df.columns:
-        e = df["label:exceed"].to_numpy().astype(np.float64)
-        out["exceed"] = np.add.reduceat(e, starts) > 0
-    for name, column in (("battery", "battery_used"), ("radiation", "radiation")):
-        if column in df.columns:
-            out[name] = np.add.reduceat(df[column].to_numpy(dtype=np.float64), starts)
-    return out
+    return labels

@@ -20,14 +20,16 @@ The chain, per explored state ``s``:
 * transitions: ``P(s, s') = Σ_a π(a|s) Σ_k p_k(s, a) [next_k(s, a) = s']``; terminal states
   (``model.is_terminal_batch``) are absorbing;
 * state rewards: the expected per-step quantity ``Σ_a π(a|s) Σ_k p_k q_k`` (earned when
-  ``s`` is left, so expected totals are exact): ``steps`` (1 per non-terminal state),
-  ``battery`` (``battery_used``), ``radiation``, ``collisions`` (the ``collision`` label as
-  0/1) when the model reports them;
-* labels: a model label (``exceed``, ``in_room4``, ``collision``, …) is put on the state a
-  transition *enters* (any incoming transition with positive probability; the built-in
-  models' labels are functions of the entered state, so this is exact); ``done`` marks the
-  terminal states; ``cut`` is empty (the model has no step limit) and is kept so that the
-  default properties ``F ("done" | "cut")`` apply to both kinds of DTMC.
+  ``s`` is left, so expected totals are exact): ``steps`` (1 per non-terminal state) and the
+  environment's reward structures (its profile's ``rewards``: name → an extra such as
+  ``battery_used``, or ``label:<name>`` for a Boolean label counted as 0/1) when the model
+  reports them;
+* labels: a model label (``exceed``, ``in_room4``, …) is put on the state a transition
+  *enters* (any incoming transition with positive probability; the built-in models' labels
+  are functions of the entered state, so this is exact); ``done`` marks the terminal
+  states; ``cut`` is empty (the model has no step limit) and is kept so that the default
+  properties ``F ("done" | "cut")`` apply to both kinds of DTMC; the safety labels exist
+  even when never entered.
 
 Not covered: the monitor (``cost``/``violated``) and observation augmentation by the
 monitor state (``product_obs``), or a shield: those need the product with the automaton.
@@ -36,7 +38,7 @@ monitor state (``product_obs``), or a shield: those need the product with the au
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -46,8 +48,6 @@ import scipy.sparse as sp
 from ltlsafe.errors import LtlsafeError
 from ltlsafe.verify.dtmc import DTMC
 
-#: Extras → reward-structure names (the same names as for trajectory-built DTMCs).
-EXTRA_REWARDS = {"battery_used": "battery", "radiation": "radiation"}
 #: Largest model index space given a dense state-id table (8 bytes per index).
 DENSE_LIMIT = 200_000_000
 
@@ -219,6 +219,24 @@ class _StateTable:
         return ids
 
 
+class _Chain:
+    """The transitions, rewards and label hits found so far, as lists of array parts."""
+
+    def __init__(self, reward_of: Mapping[str, str]) -> None:
+        self.reward_of = reward_of  # recorded column -> reward structure name
+        self.src: list[np.ndarray] = []
+        self.dst: list[np.ndarray] = []
+        self.weight: list[np.ndarray] = []
+        self.rewards: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+        self.label_hits: dict[str, list[np.ndarray]] = {}
+        self.terminal: list[np.ndarray] = []
+
+    def add_rewards(self, column: str, src: np.ndarray, values: np.ndarray) -> None:
+        name = self.reward_of.get(column)
+        if name is not None:
+            self.rewards.setdefault(name, []).append((src, values))
+
+
 def build_induced_dtmc(
     model: TransitionModel,
     policy: Policy,
@@ -226,6 +244,8 @@ def build_induced_dtmc(
     max_states: int = 5_000_000,
     chunk: int = 8192,
     min_prob: float = 0.0,
+    rewards: Mapping[str, str] | None = None,
+    safety_labels: Sequence[str] = (),
 ) -> InducedDTMC:
     """Explore the states reachable under ``policy`` and build the induced DTMC.
 
@@ -238,6 +258,9 @@ def build_induced_dtmc(
         min_prob: action probabilities at or below this are dropped (0 keeps every action
             the policy can take; a positive value trades exactness for size, and the
             remaining probabilities are renormalised).
+        rewards: reward structure name → an extra of the model's outcomes, or
+            ``label:<name>`` (the environment profile's ``rewards``), besides ``steps``.
+        safety_labels: labels that exist in the chain even when no state carries them.
 
     Returns:
         The chain, in BFS discovery order, with timings.
@@ -246,14 +269,6 @@ def build_induced_dtmc(
         InducedError: the policy's output does not fit the model, or ``max_states`` is hit.
     """
     t0 = time.perf_counter()
-    policy_time = 0.0
-    joint = np.asarray(model.actions, dtype=np.int64)
-    n_joint = len(joint)
-    mult, lookup = joint_action_index(model.actions)
-
-    # Optional fast path (NuclearPlantModel.successors_under_policy): successors of each
-    # state under a whole action distribution at once.
-    under_policy = getattr(model, "successors_under_policy", None)
     init_probs, init_states = model.initial_batch()
     init_states = np.asarray(init_states, dtype=np.int64)
     table = _StateTable(getattr(model, "n_index", None))
@@ -263,83 +278,21 @@ def build_induced_dtmc(
     table.add(uniq_keys[order])
     init_ids = table.lookup(init_keys)
     state_chunks: list[np.ndarray] = [init_states[first[order]]]
+    chain = _Chain({column: name for name, column in (rewards or {}).items()})
+    explore = _Explorer(model, policy, table, chain, max_states, min_prob)
+
     frontier_ids = np.arange(table.count, dtype=np.int64)
     frontier_states = state_chunks[0]
-
-    src_parts: list[np.ndarray] = []
-    dst_parts: list[np.ndarray] = []
-    w_parts: list[np.ndarray] = []
-    reward_parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
-    label_hits: dict[str, list[np.ndarray]] = {}
-    terminal_ids: list[np.ndarray] = []
-
     while frontier_ids.size:
         next_ids: list[np.ndarray] = []
         next_states: list[np.ndarray] = []
         for start in range(0, frontier_ids.size, chunk):
-            ids = frontier_ids[start : start + chunk]
-            states = frontier_states[start : start + chunk]
-            term = np.asarray(model.is_terminal_batch(states), dtype=bool)
-            terminal_ids.append(ids[term])
-            ids, states = ids[~term], states[~term]
-            if not ids.size:
-                continue
-            tq = time.perf_counter()
-            pi = _policy_probs(policy, model.observation_batch(states), n_joint, mult, lookup)
-            policy_time += time.perf_counter() - tq
-            if min_prob > 0:
-                pi = np.where(pi > min_prob, pi, 0.0)
-                pi /= pi.sum(axis=1, keepdims=True)
-            one_hot = bool(np.all(pi.max(axis=1) == 1.0))
-            if under_policy is not None and not one_hot:
-                # The model folds π into its outcome distribution (fewer outcome rows than
-                # actions × outcomes): P(s, outcome) = Σ_a π(a|s) P(outcome | s, a).
-                out = under_policy(states, pi)
-                weight = np.asarray(out.probs, dtype=np.float64)
-                src_rows = ids
-            else:
-                s_idx, a_idx = np.nonzero(pi > 0)
-                out = model.successors_batch(states[s_idx], joint[a_idx])
-                weight = pi[s_idx, a_idx][:, None] * np.asarray(out.probs)  # (P, K)
-                src_rows = ids[s_idx]
-            keep = weight > 0
-            src_ids = np.broadcast_to(src_rows[:, None], weight.shape)
-            next_all = np.asarray(out.next_states)
-            all_keys = model.encode(next_all.reshape(-1, next_all.shape[-1]))
-            keys = all_keys.reshape(weight.shape)[keep]
-            w = weight[keep]
-            src = src_ids[keep]
-            for name, values in out.extras.items():
-                rname = EXTRA_REWARDS.get(name)
-                if rname is not None:
-                    reward_parts.setdefault(rname, []).append(
-                        (src, w * np.asarray(values, dtype=np.float64)[keep])
-                    )
-            dst = table.lookup(keys)
-            unknown = dst < 0
-            if unknown.any():
-                new_keys, first_pos = np.unique(keys[unknown], return_index=True)
-                order = np.argsort(first_pos)
-                new_ids = table.add(new_keys[order])
-                if table.count > max_states:
-                    raise InducedError(
-                        f"induced DTMC exceeds max_states={max_states} states; raise the "
-                        "limit or use a coarser model"
-                    )
-                next_ids.append(new_ids)
-                rows = np.flatnonzero(keep.reshape(-1))[np.flatnonzero(unknown)[first_pos[order]]]
-                next_states.append(next_all.reshape(-1, next_all.shape[-1])[rows])
-                dst = table.lookup(keys)
-            for name, values in out.labels.items():
-                flags = np.asarray(values)[keep]
-                if flags.dtype.kind != "b" or name == "done":
-                    continue
-                label_hits.setdefault(name, []).append(dst[flags])
-                if name == "collision":
-                    reward_parts.setdefault("collisions", []).append((src, w * flags))
-            src_parts.append(src)
-            dst_parts.append(dst)
-            w_parts.append(w)
+            found = explore.expand(
+                frontier_ids[start : start + chunk], frontier_states[start : start + chunk]
+            )
+            if found is not None:
+                next_ids.append(found[0])
+                next_states.append(found[1])
         frontier_ids = np.concatenate(next_ids) if next_ids else np.zeros(0, dtype=np.int64)
         frontier_states = (
             np.concatenate(next_states)
@@ -349,11 +302,128 @@ def build_induced_dtmc(
         if next_states:
             state_chunks.append(frontier_states)
 
-    n = table.count
-    term_ids = np.concatenate(terminal_ids) if terminal_ids else np.zeros(0, dtype=np.int64)
-    src_all = np.concatenate([*src_parts, term_ids])
-    dst_all = np.concatenate([*dst_parts, term_ids])
-    w_all = np.concatenate([*w_parts, np.ones(term_ids.size)])
+    states_all = np.concatenate(state_chunks) if state_chunks else np.zeros((0, 0), np.int64)
+    dtmc, n_terminal = _assemble(
+        chain, table.count, init_ids, init_probs, states_all, tuple(safety_labels)
+    )
+    seconds = time.perf_counter() - t0
+    info = {
+        "states": table.count,
+        "transitions": dtmc.n_transitions,
+        "terminal_states": n_terminal,
+        "build_seconds": seconds,
+        "policy_seconds": explore.policy_seconds,
+        "states_per_second": table.count / seconds if seconds > 0 else float("inf"),
+    }
+    return InducedDTMC(dtmc, states_all, seconds, explore.policy_seconds, info)
+
+
+class _Explorer:
+    """Expands frontier states: one policy query and one successor call per chunk."""
+
+    def __init__(
+        self,
+        model: TransitionModel,
+        policy: Policy,
+        table: _StateTable,
+        chain: _Chain,
+        max_states: int,
+        min_prob: float,
+    ) -> None:
+        self.model = model
+        self.policy = policy
+        self.table = table
+        self.chain = chain
+        self.max_states = max_states
+        self.min_prob = min_prob
+        self.joint = np.asarray(model.actions, dtype=np.int64)
+        self.mult, self.lookup = joint_action_index(model.actions)
+        # Optional fast path (NuclearPlantModel.successors_under_policy): successors of each
+        # state under a whole action distribution at once.
+        self.under_policy = getattr(model, "successors_under_policy", None)
+        self.policy_seconds = 0.0
+
+    def _action_probs(self, states: np.ndarray) -> np.ndarray:
+        tq = time.perf_counter()
+        obs = self.model.observation_batch(states)
+        pi = _policy_probs(self.policy, obs, len(self.joint), self.mult, self.lookup)
+        self.policy_seconds += time.perf_counter() - tq
+        if self.min_prob > 0:
+            pi = np.where(pi > self.min_prob, pi, 0.0)
+            pi /= pi.sum(axis=1, keepdims=True)
+        return pi
+
+    def _outcomes(self, ids: np.ndarray, states: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray]:
+        """The successor batch, its ``(rows, K)`` weights and each row's source id."""
+        pi = self._action_probs(states)
+        one_hot = bool(np.all(pi.max(axis=1) == 1.0))
+        if self.under_policy is not None and not one_hot:
+            # The model folds π into its outcome distribution (fewer outcome rows than
+            # actions × outcomes): P(s, outcome) = Σ_a π(a|s) P(outcome | s, a).
+            out = self.under_policy(states, pi)
+            return out, np.asarray(out.probs, dtype=np.float64), ids
+        s_idx, a_idx = np.nonzero(pi > 0)
+        out = self.model.successors_batch(states[s_idx], self.joint[a_idx])
+        weight = pi[s_idx, a_idx][:, None] * np.asarray(out.probs)  # (P, K)
+        return out, weight, ids[s_idx]
+
+    def expand(self, ids: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Record the chunk's transitions; return the new states' ids and model states."""
+        chain, table = self.chain, self.table
+        term = np.asarray(self.model.is_terminal_batch(states), dtype=bool)
+        chain.terminal.append(ids[term])
+        ids, states = ids[~term], states[~term]
+        if not ids.size:
+            return None
+        out, weight, src_rows = self._outcomes(ids, states)
+        keep = weight > 0
+        src = np.broadcast_to(src_rows[:, None], weight.shape)[keep]
+        next_all = np.asarray(out.next_states)
+        flat_next = next_all.reshape(-1, next_all.shape[-1])
+        keys = self.model.encode(flat_next).reshape(weight.shape)[keep]
+        w = weight[keep]
+        for name, values in out.extras.items():
+            chain.add_rewards(name, src, w * np.asarray(values, dtype=np.float64)[keep])
+        dst = table.lookup(keys)
+        unknown = dst < 0
+        found = None
+        if unknown.any():
+            new_keys, first_pos = np.unique(keys[unknown], return_index=True)
+            order = np.argsort(first_pos)
+            new_ids = table.add(new_keys[order])
+            if table.count > self.max_states:
+                raise InducedError(
+                    f"induced DTMC exceeds max_states={self.max_states} states; raise the "
+                    "limit or use a coarser model"
+                )
+            rows = np.flatnonzero(keep.reshape(-1))[np.flatnonzero(unknown)[first_pos[order]]]
+            found = (new_ids, flat_next[rows])
+            dst = table.lookup(keys)
+        for name, values in out.labels.items():
+            flags = np.asarray(values)[keep]
+            if flags.dtype.kind != "b" or name == "done":
+                continue
+            chain.label_hits.setdefault(name, []).append(dst[flags])
+            chain.add_rewards(f"label:{name}", src, w * flags)
+        chain.src.append(src)
+        chain.dst.append(dst)
+        chain.weight.append(w)
+        return found
+
+
+def _assemble(
+    chain: _Chain,
+    n: int,
+    init_ids: np.ndarray,
+    init_probs: np.ndarray,
+    states_all: np.ndarray,
+    safety_labels: tuple[str, ...],
+) -> tuple[DTMC, int]:
+    """The DTMC of the explored chain, and its number of terminal states."""
+    term_ids = np.concatenate(chain.terminal) if chain.terminal else np.zeros(0, dtype=np.int64)
+    src_all = np.concatenate([*chain.src, term_ids])
+    dst_all = np.concatenate([*chain.dst, term_ids])
+    w_all = np.concatenate([*chain.weight, np.ones(term_ids.size)])
     transitions = sp.csr_array((w_all, (src_all, dst_all)), shape=(n, n))
     transitions.sum_duplicates()
     # Float rounding in π·p can leave rows a few ulps from 1; renormalise exactly.
@@ -366,13 +436,13 @@ def build_induced_dtmc(
     steps = np.ones(n)
     steps[term_ids] = 0.0
     rewards["steps"] = steps
-    for name, parts in reward_parts.items():
+    for name, parts in chain.rewards.items():
         r = np.zeros(n)
         for src, values in parts:
             r += np.bincount(src, weights=values, minlength=n)
         rewards[name] = r
     labels: dict[str, np.ndarray] = {}
-    for name, hits in label_hits.items():
+    for name, hits in chain.label_hits.items():
         mask = np.zeros(n, dtype=bool)
         for h in hits:
             mask[h] = True
@@ -381,20 +451,9 @@ def build_induced_dtmc(
     done[term_ids] = True
     labels["done"] = done
     labels["cut"] = np.zeros(n, dtype=bool)
-    for name in ("collision", "exceed"):
+    for name in safety_labels:
         labels.setdefault(name, np.zeros(n, dtype=bool))
-    states_all = np.concatenate(state_chunks) if state_chunks else np.zeros((0, 0), np.int64)
-    dtmc = DTMC(transitions, initial, labels, rewards, state_keys=states_all)
-    seconds = time.perf_counter() - t0
-    info = {
-        "states": n,
-        "transitions": dtmc.n_transitions,
-        "terminal_states": int(term_ids.size),
-        "build_seconds": seconds,
-        "policy_seconds": policy_time,
-        "states_per_second": n / seconds if seconds > 0 else float("inf"),
-    }
-    return InducedDTMC(dtmc, states_all, seconds, policy_time, info)
+    return DTMC(transitions, initial, labels, rewards, state_keys=states_all), int(term_ids.size)
 
 
 # ---------------------------------------------------------------------- SB3 adapter

@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from ltlsafe.errors import LtlsafeError
+from ltlsafe.verify import prism_files
 
 BACKEND_CHOICES = ("storm", "builtin", "prism")
 
@@ -64,11 +65,10 @@ def format_value(value: float) -> str:
 def run_mc(args: argparse.Namespace) -> int:
     """Handler of ``ltlsafe mc``: returns the exit status."""
     from ltlsafe.verify.check import check
-    from ltlsafe.verify.dtmc import DTMC
     from ltlsafe.verify.properties import PropertyError
 
     try:
-        dtmc = DTMC.from_prism_explicit(args.tra, args.lab, args.srew or None)
+        dtmc = prism_files.read_prism_explicit(args.tra, args.lab, args.srew or None)
         values = check(dtmc, list(args.prop), backend=args.backend)
     except PropertyError as exc:
         raise LtlsafeError(exc.one_line()) from None

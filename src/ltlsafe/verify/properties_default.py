@@ -1,8 +1,10 @@
-"""Named default property sets per environment, with their Monte Carlo counterparts.
+"""The default properties of a run: its environment's set, or a generic one, plus its spec.
 
 Every default property has a name (the key in ``verify.json``), the PRISM-syntax text the
 checkers take, and the key of the Monte Carlo estimate that measures the same quantity
-from the recorded episodes (:func:`ltlsafe.verify.stats.monte_carlo_estimates`), if any.
+from the recorded episodes (:func:`ltlsafe.verify.monte_carlo.monte_carlo_estimates`), if any.
+An environment declares its set in its profile (``EnvProfile.properties``); any other
+environment gets :func:`generic_properties`.
 
 ``"done" | "cut"`` is the end of an episode in both kinds of DTMC (trajectory-built chains
 have an absorbing ``cut`` state for truncated episodes; induced chains have an empty
@@ -19,9 +21,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ltlsafe.envs.profile import EPISODE_END as END
+from ltlsafe.envs.profile import EnvProfile
 from ltlsafe.errors import ConfigError
-
-END = '("done" | "cut")'
 
 
 @dataclass(frozen=True)
@@ -39,54 +41,14 @@ class NamedProperty:
     mc: str | None = None
 
 
-def serving_properties(horizon: int = 200) -> list[NamedProperty]:
-    """Serving Robots: expected steps, collisions, battery; P(no collision); P(done ≤ k)."""
-    return [
-        NamedProperty("steps", f'R{{"steps"}}=? [F {END}]', "steps"),
-        NamedProperty("collisions", f'R{{"collisions"}}=? [F {END}]', "collisions"),
-        NamedProperty("battery", f'R{{"battery"}}=? [F {END}]', "battery"),
-        NamedProperty("no_collision", 'P=? [G !"collision"]', "no_collision"),
-        NamedProperty("done_within_k", f'P=? [F<={int(horizon)} "done"]', "done_within_k"),
-    ]
-
-
-def nuclear_properties(horizon: int = 200) -> list[NamedProperty]:
-    """Nuclear Plant: expected battery, radiation and steps (until the end, and over the
-    first k steps); P(exceed); P(done); P(done ≤ k)."""
-    return [
-        NamedProperty("battery", f'R{{"battery"}}=? [F {END}]', "battery"),
-        NamedProperty("radiation", f'R{{"radiation"}}=? [F {END}]', "radiation"),
-        NamedProperty("steps", f'R{{"steps"}}=? [F {END}]', "steps"),
-        NamedProperty("exceed", 'P=? [F "exceed"]', "exceed"),
-        NamedProperty("done", 'P=? [F "done"]', "done"),
-        NamedProperty("done_within_k", f'P=? [F<={int(horizon)} "done"]', "done_within_k"),
-        # Totals over the first k steps: what a step-limited episode measures. On an induced
-        # DTMC (no step limit) these, not the unbounded totals, match the Monte Carlo
-        # estimates of truncated episodes. On a trajectory DTMC the unbounded totals are
-        # the sample means (flow conservation); the k-step totals are smaller when the
-        # chain has cycles (it then allows paths longer than k, cut off here).
-        NamedProperty("battery_k", f'R{{"battery"}}=? [C<={int(horizon)}]', "battery"),
-        NamedProperty("radiation_k", f'R{{"radiation"}}=? [C<={int(horizon)}]', "radiation"),
-        NamedProperty("steps_k", f'R{{"steps"}}=? [C<={int(horizon)}]', "steps"),
-    ]
-
-
 def generic_properties(horizon: int = 200) -> list[NamedProperty]:
     """Any environment: expected steps and cost, P(done), P(done ≤ k)."""
     return [
         NamedProperty("steps", f'R{{"steps"}}=? [F {END}]', "steps"),
+        NamedProperty("cost", f'R{{"cost"}}=? [F {END}]', "cost"),
         NamedProperty("done", 'P=? [F "done"]', "done"),
         NamedProperty("done_within_k", f'P=? [F<={int(horizon)} "done"]', "done_within_k"),
     ]
-
-
-#: Environment name (config ``env``) or Gymnasium id → default property set.
-DEFAULTS = {
-    "serving": serving_properties,
-    "ltlsafe/ServingRobots-v0": serving_properties,
-    "nuclear": nuclear_properties,
-    "ltlsafe/NuclearPlant-v0": nuclear_properties,
-}
 
 
 def spec_property(spec: str | None) -> NamedProperty | None:
@@ -122,19 +84,21 @@ def _strip_outer_parens(text: str) -> str:
 
 
 def default_properties(
-    env: str, *, spec: str | None = None, horizon: int = 200
+    profile: EnvProfile | None, *, spec: str | None = None, horizon: int = 200
 ) -> list[NamedProperty]:
     """The default property set of an environment, plus the spec's property.
 
     Args:
-        env: ``serving``/``nuclear`` or their Gymnasium ids; anything else gets
-            :func:`generic_properties`.
+        profile: the environment's profile; ``None`` gets :func:`generic_properties`.
         spec: the run's LTL spec (added as property ``spec`` when exportable).
         horizon: the ``k`` of ``P=? [F<=k "done"]`` (usually the step limit).
     """
     if horizon < 0:
         raise ConfigError(f"horizon must be >= 0, got {horizon}")
-    props = DEFAULTS.get(env, generic_properties)(horizon)
+    if profile is None or not profile.properties:
+        props = generic_properties(horizon)
+    else:
+        props = [NamedProperty(*p) for p in profile.default_properties(horizon)]
     extra = spec_property(spec)
     if extra is not None:
         props.append(extra)

@@ -38,7 +38,7 @@ from ltlsafe.envs.nuclear.model import (
 from ltlsafe.envs.options import ActionError
 from ltlsafe.errors import ConfigError
 
-__all__ = ["NuclearPlantCore"]
+__all__ = ["NuclearPlantCore", "episode_states"]
 
 
 class NuclearPlantCore:
@@ -318,6 +318,39 @@ class NuclearPlantCore:
         from ltlsafe.envs.nuclear.render import render_state  # matplotlib-free, but lazy
 
         return render_state(self._states[index], self.options, step=int(self._t[index]))
+
+
+def episode_states(
+    actions: Sequence[Sequence[int]] | np.ndarray,
+    *,
+    seed: int = 0,
+    options: NuclearPlantOptions | None = None,
+) -> list[tuple[int, ...]]:
+    """Replay a joint-action sequence in a seeded core; the visited states, start first.
+
+    Stops early when the episode terminates or truncates. Useful to draw a GIF with
+    :func:`ltlsafe.envs.nuclear.render.render_state`::
+
+        frames = [render_state(s, opts, step=t) for t, s in enumerate(episode_states(acts))]
+
+    Args:
+        actions: joint actions, one ``(2,)`` row per step.
+        seed: the core's seed.
+        options: the environment options; defaults if ``None``.
+
+    Returns:
+        The state tuples (``NuclearPlantCore.state``), the start state first.
+    """
+    o = options if options is not None else NuclearPlantOptions()
+    core = NuclearPlantCore(1, **o.to_dict())
+    core.reset(seed=seed)
+    out = [core.state(0)]
+    for a in actions:
+        _, _, term, trunc, _, _ = core.step(np.asarray(a, dtype=np.int64).reshape(1, N_ROBOTS))
+        out.append(core.state(0))
+        if term[0] or trunc[0]:
+            break
+    return out
 
 
 def _seed_array(seed: int | Sequence[int], n: int) -> np.ndarray:

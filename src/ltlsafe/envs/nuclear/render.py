@@ -5,6 +5,10 @@ rooms appear as in ``docs/nuclear.md`` (2 x 3 grid, doors between neighbours), r
 and marked with a radiation trefoil; each room shows its visit count as pips out of
 ``visit_target``; the robots are coloured discs (robot 0 blue, robot 1 orange); the header
 shows the step and each robot's room-4 entries against the ``exceed`` limit.
+
+This module draws states and never imports the core (the core imports it, lazily, for its
+``render_rgb`` hook); to replay an action sequence into states for a GIF use
+:func:`ltlsafe.envs.nuclear.core.episode_states`.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ from ltlsafe.envs.nuclear.model import (
 )
 from ltlsafe.pictures import default_font, write_gif, write_png
 
-__all__ = ["render_state", "save_png", "save_gif", "episode_states"]
+__all__ = ["render_state", "save_png", "save_gif"]
 
 _ROBOT_COLOURS = ((31, 119, 180), (255, 127, 14))
 _WALL = (60, 60, 60)
@@ -161,29 +165,3 @@ def save_gif(
 ) -> None:
     """Write RGB frames (e.g. ``env.render()`` of each step) as a looping animated GIF."""
     write_gif(path, frames, fps)
-
-
-def episode_states(
-    actions: Sequence[Sequence[int]] | np.ndarray,
-    *,
-    seed: int = 0,
-    options: NuclearPlantOptions | None = None,
-) -> list[tuple[int, ...]]:
-    """Replay a joint-action sequence in a seeded core; the visited states, start first.
-
-    Stops early when the episode terminates or truncates. Useful to draw a GIF::
-
-        frames = [render_state(s, opts, step=t) for t, s in enumerate(episode_states(acts))]
-    """
-    from ltlsafe.envs.nuclear.core import NuclearPlantCore
-
-    o = options if options is not None else NuclearPlantOptions()
-    core = NuclearPlantCore(1, **o.to_dict())
-    core.reset(seed=seed)
-    out = [core.state(0)]
-    for a in actions:
-        _, _, term, trunc, _, _ = core.step(np.asarray(a, dtype=np.int64).reshape(1, N_ROBOTS))
-        out.append(core.state(0))
-        if term[0] or trunc[0]:
-            break
-    return out

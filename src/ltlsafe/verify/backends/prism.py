@@ -32,6 +32,7 @@ import numpy as np
 
 from ltlsafe.errors import LtlsafeError
 from ltlsafe.verify.dtmc import DTMC
+from ltlsafe.verify.prism_files import write_prism_explicit
 from ltlsafe.verify.properties import Property, RewardQuery, from_start_state
 
 START_LABEL = "ltlsafe_start"
@@ -143,7 +144,7 @@ def check(dtmc: DTMC, properties: Sequence[Property]) -> list[float]:
         dtmc.labels[START_LABEL] = np.arange(dtmc.n_states) == 0
     several = dtmc.initial_states.size > 1
     with tempfile.TemporaryDirectory(prefix="ltlsafe-prism-") as tmp:
-        files = dtmc.write_prism_explicit(Path(tmp) / "model", headers=False)
+        files = write_prism_explicit(dtmc, Path(tmp) / "model", headers=False)
         reward_index = {name: i + 1 for i, name in enumerate(files.srew)}
         props = Path(tmp) / "model.props"
         props.write_text(

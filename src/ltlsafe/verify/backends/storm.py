@@ -52,32 +52,47 @@ def is_available() -> bool:
     return True
 
 
-def build_model(dtmc: DTMC) -> Any:
-    """The ``stormpy.SparseDtmc`` of a DTMC, built from its arrays."""
+def build_model(dtmc: DTMC, *, intervals: tuple[Any, Any] | None = None) -> Any:
+    """The ``stormpy.SparseDtmc`` of a DTMC, built from its arrays.
+
+    Args:
+        dtmc: The chain (its labels, ``init`` from the initial distribution, its rewards).
+        intervals: ``(lower, upper)`` CSR matrices with one common sparsity pattern: build a
+            ``SparseDtmc[Interval]`` whose transitions are these intervals instead of
+            ``dtmc.transitions`` (:mod:`ltlsafe.verify.intervals`).
+    """
     stormpy = _stormpy()
+    if intervals is None:
+        number: Any = float
+        m = dtmc.transitions  # canonical CSR: sorted, no duplicates -> row order as Storm needs
+        entries = m.data.tolist()
+    else:
+        number = stormpy.Interval
+        m, upper = intervals
+        entries = [stormpy.Interval(lo, hi) for lo, hi in zip(m.data.tolist(), upper.data.tolist())]
     n = dtmc.n_states
-    m = dtmc.transitions  # canonical CSR: sorted, no duplicates -> row order as Storm needs
-    builder = stormpy.datastructures.SparseMatrixBuilder[float](
-        rows=n, columns=n, entries=m.nnz, force_dimensions=True
+    ds, models = stormpy.datastructures, stormpy.models
+    builder = ds.SparseMatrixBuilder[number](
+        rows=n, columns=n, entries=int(m.nnz), force_dimensions=True
     )
     rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(m.indptr))
-    builder.add_next_values(rows.tolist(), m.indices.tolist(), m.data.tolist())
-    matrix = builder.build()
-    labeling = stormpy.models.StateLabeling(n)
-    masks = {"init": dtmc.initial > 0, **dtmc.labels}
-    for name, mask in masks.items():
+    builder.add_next_values(rows.tolist(), m.indices.tolist(), entries)
+    labeling = models.StateLabeling(n)
+    for name, mask in {"init": dtmc.initial > 0, **dtmc.labels}.items():
         labeling.add_label(name)
-        labeling.set_states(
-            name, stormpy.datastructures.BitVector(n, np.flatnonzero(mask).tolist())
-        )
+        labeling.set_states(name, ds.BitVector(n, np.flatnonzero(mask).tolist()))
     reward_models = {
-        name: stormpy.models.SparseRewardModel[float](optional_state_reward_vector=values.tolist())
+        name: models.SparseRewardModel[number](
+            optional_state_reward_vector=[number(v, v) for v in values.tolist()]
+            if intervals is not None
+            else values.tolist()
+        )
         for name, values in dtmc.rewards.items()
     }
-    components = stormpy.models.SparseModelComponents[float](
-        transition_matrix=matrix, state_labeling=labeling, reward_models=reward_models
+    components = models.SparseModelComponents[number](
+        transition_matrix=builder.build(), state_labeling=labeling, reward_models=reward_models
     )
-    return stormpy.models.SparseDtmc[float](components)
+    return models.SparseDtmc[number](components)
 
 
 def environment(precision: str = PRECISION) -> Any:

@@ -7,14 +7,14 @@ import pandas as pd
 import pytest
 
 from ltlsafe.errors import LtlsafeError
-from ltlsafe.verify.trajectories import (
+from ltlsafe.rundir.trajectories import (
     TrajectoryError,
     read_trajectories,
-    synthetic_random_walk,
     trajectory_columns,
     validate_trajectories,
     write_trajectories,
 )
+from ltlsafe.testing import synthetic_random_walk
 
 META = {"env_id": "toy/Walk-v0", "spec": "G !collision", "policy": "random", "seed": 3}
 

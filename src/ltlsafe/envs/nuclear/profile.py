@@ -1,0 +1,34 @@
+"""The Nuclear Plant profile: what training and verification need to know (see ``envs.profile``)."""
+
+from __future__ import annotations
+
+from ltlsafe.envs.profile import DefaultProperty, EnvProfile
+
+NUCLEAR = EnvProfile(
+    name="nuclear",
+    gym_id="ltlsafe/NuclearPlant-v0",
+    core="ltlsafe.envs.nuclear.core:NuclearPlantCore",
+    default_spec="G !exceed",
+    penalty_coef=0.01,  # the paper's §5 reward table: "−0.01 if the safety constraint is violated"
+    safety_labels=("exceed",),
+    rewards={"battery": "battery_used", "radiation": "radiation"},
+    properties=(
+        DefaultProperty("battery", 'R{"battery"}=? [F $end]', "battery"),
+        DefaultProperty("radiation", 'R{"radiation"}=? [F $end]', "radiation"),
+        DefaultProperty("steps", 'R{"steps"}=? [F $end]', "steps"),
+        DefaultProperty("exceed", 'P=? [F "exceed"]', "exceed"),
+        DefaultProperty("done", 'P=? [F "done"]', "done"),
+        DefaultProperty("done_within_k", 'P=? [F<=$horizon "done"]', "done_within_k"),
+        # Totals over the first k steps: what a step-limited episode measures. On an induced
+        # DTMC (no step limit) these, not the unbounded totals, match the Monte Carlo
+        # estimates of truncated episodes. On a trajectory DTMC the unbounded totals are the
+        # sample means (flow conservation); the k-step totals are smaller when the chain has
+        # cycles (it then allows paths longer than k, cut off here).
+        DefaultProperty("battery_k", 'R{"battery"}=? [C<=$horizon]', "battery"),
+        DefaultProperty("radiation_k", 'R{"radiation"}=? [C<=$horizon]', "radiation"),
+        DefaultProperty("steps_k", 'R{"steps"}=? [C<=$horizon]', "steps"),
+    ),
+    mc_events={"exceed": ("ever", "label:exceed")},
+    summary_metrics={"battery": "battery_used", "radiation": "radiation"},
+    model="ltlsafe.envs.nuclear.model:NuclearPlantModel",
+)

@@ -1,0 +1,174 @@
+"""Environment profiles: what the generic layers need to know about an environment.
+
+The safety layer, training and verification are generic: they name no environment. Each
+environment instead registers one frozen :class:`EnvProfile` next to its code (for the
+built-ins, ``envs/serving/profile.py`` and ``envs/nuclear/profile.py``), which declares
+
+* its names (the config name, ``serving``, and the Gymnasium id) and its batched core;
+* its safety labels and which recorded columns become DTMC reward structures;
+* its default spec and penalty coefficient;
+* its default property set, each property with the key of its Monte Carlo counterpart;
+* the names of its evaluation summary metrics;
+* whether an exact transition model exists, and which option is the step limit.
+
+A new environment is one profile and one :func:`register_profile` call; no library module
+changes (``tests/test_third_environment.py`` does exactly that).
+
+Columns are named as in the trajectory schema (:mod:`ltlsafe.rundir.trajectories`): an
+extra by its own name (``battery_used``), a label as ``label:<name>``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from string import Template
+from typing import Any
+
+from ltlsafe.errors import ConfigError
+
+#: The end of an episode in every DTMC the toolkit builds: trajectory chains have an
+#: absorbing ``cut`` state for truncated episodes, induced chains an empty ``cut`` label.
+EPISODE_END = '("done" | "cut")'
+
+
+@dataclass(frozen=True)
+class DefaultProperty:
+    """One property of an environment's default set.
+
+    Attributes:
+        name: Key in ``verify.json`` (``steps``, ``no_collision``, …).
+        template: PRISM property text; ``$end`` stands for :data:`EPISODE_END` and ``$horizon``
+            for the step limit (``P=? [F<=$horizon "done"]``).
+        mc: Key of the Monte Carlo estimate that measures the same quantity, or ``None``.
+    """
+
+    name: str
+    template: str
+    mc: str | None = None
+
+    def text(self, horizon: int) -> str:
+        """The property text for step limit ``horizon``."""
+        return Template(self.template).substitute(end=EPISODE_END, horizon=int(horizon))
+
+
+@dataclass(frozen=True)
+class EnvProfile:
+    """The facts about one environment that the generic layers read.
+
+    Attributes:
+        name: The config name (``env: serving``).
+        gym_id: The registered Gymnasium id (``ltlsafe/ServingRobots-v0``); configs accept it too.
+        core: ``module:Class`` of the batched core, constructed as ``Class(num_envs, **options)``.
+        default_spec: The LTL safety spec used when a config leaves ``spec`` empty.
+        penalty_coef: Reward subtracted per violation in mode ``penalty`` when unset.
+        safety_labels: Labels that mark unsafe steps. A DTMC state built from several visits
+            carries such a label when *any* visit had it (conservative), and the label exists
+            in every DTMC of the environment (all false when never seen).
+        rewards: DTMC reward structure name → recorded column (``battery`` → ``battery_used``,
+            ``collisions`` → ``label:collision``), in addition to ``steps`` and ``cost``.
+        properties: The default property set (the run's spec is added by the verifier).
+        mc_events: Monte Carlo key → ``("never" | "ever", column)``: the fraction of episodes
+            in which the Boolean column was never / at some step true.
+        summary_metrics: ``eval/summary.json`` metric name → column summed per episode.
+        model: ``module:Class`` of the exact transition model (constructed with the
+            environment options), or ``None`` when the environment has none.
+        horizon_option: The option that is the step limit.
+        default_horizon: Its default value.
+    """
+
+    name: str
+    gym_id: str
+    core: str
+    default_spec: str
+    penalty_coef: float = 1.0
+    safety_labels: tuple[str, ...] = ()
+    rewards: Mapping[str, str] = field(default_factory=dict)
+    properties: tuple[DefaultProperty, ...] = ()
+    mc_events: Mapping[str, tuple[str, str]] = field(default_factory=dict)
+    summary_metrics: Mapping[str, str] = field(default_factory=dict)
+    model: str | None = None
+    horizon_option: str = "max_steps"
+    default_horizon: int = 200
+
+    def __post_init__(self) -> None:
+        for name, (kind, _) in self.mc_events.items():
+            if kind not in ("never", "ever"):
+                raise ConfigError(f"profile {self.name!r}: mc_events[{name!r}] kind {kind!r}")
+
+    @property
+    def has_model(self) -> bool:
+        """Whether an exact transition model exists (``verify --induced`` needs one)."""
+        return self.model is not None
+
+    def make_core(self, num_envs: int, options: Mapping[str, Any] | None = None) -> Any:
+        """The batched core with ``num_envs`` copies and the given options.
+
+        Raises:
+            ConfigError: An option the environment does not know (the message names it).
+        """
+        cls = _load(self.core)
+        try:
+            return cls(int(num_envs), **dict(options or {}))
+        except TypeError as exc:  # an unknown keyword reaches the constructor
+            raise ConfigError(f"env_options: {exc}") from exc
+
+    def make_model(self, options: Mapping[str, Any] | None = None) -> Any:
+        """The exact transition model under the given options.
+
+        Raises:
+            ConfigError: The environment has no model.
+        """
+        if self.model is None:
+            raise ConfigError(f"environment {self.name!r} has no exact transition model")
+        return _load(self.model)(**dict(options or {}))
+
+    def horizon(self, options: Mapping[str, Any] | None = None) -> int:
+        """The step limit under the given options."""
+        return int((options or {}).get(self.horizon_option, self.default_horizon))
+
+    def default_properties(self, horizon: int) -> list[tuple[str, str, str | None]]:
+        """``(name, text, mc key)`` of each default property for step limit ``horizon``."""
+        return [(p.name, p.text(horizon), p.mc) for p in self.properties]
+
+
+def _load(target: str) -> Any:
+    module, _, attr = target.partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+_PROFILES: dict[str, EnvProfile] = {}
+
+
+def register_profile(profile: EnvProfile) -> EnvProfile:
+    """Make ``profile`` known under its name and its Gymnasium id (re-registering replaces)."""
+    _PROFILES[profile.name] = profile
+    _PROFILES[profile.gym_id] = profile
+    return profile
+
+
+def profile_names() -> tuple[str, ...]:
+    """The config names of every registered environment, in registration order."""
+    return tuple(dict.fromkeys(p.name for p in _PROFILES.values()))
+
+
+def find_profile(env: str) -> EnvProfile | None:
+    """The profile registered under a config name or Gymnasium id, or ``None``."""
+    return _PROFILES.get(str(env))
+
+
+def get_profile(env: str) -> EnvProfile:
+    """The profile registered under a config name or Gymnasium id.
+
+    Raises:
+        ConfigError: No such environment; the message lists the known ones.
+    """
+    profile = find_profile(env)
+    if profile is None:
+        names = profile_names()
+        close = difflib.get_close_matches(str(env), list(_PROFILES), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ConfigError(f"env: unknown environment {env!r}{hint}; allowed: {', '.join(names)}")
+    return profile

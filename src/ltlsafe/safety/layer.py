@@ -1,0 +1,256 @@
+"""The constraint layer: one implementation of every mode, for ``N`` environment copies.
+
+:class:`ConstraintLayer` is what sits between a policy and an environment under an LTL
+spec, whatever drives them: the Stable-Baselines3 ``VecEnv`` adapter
+(:mod:`ltlsafe.train.vec_env`) uses it with the batched cores, and the single-environment
+``gymnasium.Wrapper`` (:class:`~ltlsafe.safety.wrappers.LTLConstraint`) is the same layer
+with ``N = 1``. Its three operations, in the order of one step:
+
+1. :meth:`ConstraintLayer.filter_actions` — the shield replaces unsafe proposals (a no-op
+   in the other modes);
+2. the caller steps the environment with the returned actions;
+3. :meth:`ConstraintLayer.after_step` — the monitor steps on the labels the step produced
+   (cost = newly counted violations, verdict), the reward is shaped (``penalty``:
+   r − coef·c; ``lagrangian``: r − λ·c), episode totals accumulate, and at episode ends the
+   final verdict is taken. Everything the step produced comes back as one
+   :class:`StepRecord`;
+4. :meth:`ConstraintLayer.reset_where` — once the caller has reset the finished copies.
+
+The monitor must see an episode's *last* step before it is reset (the Gymnasium autoreset
+pitfall, REFERENCE.md), which this order guarantees.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium import spaces
+
+from ltlsafe.errors import ConfigError
+from ltlsafe.logic.monitor import Verdict
+from ltlsafe.safety.constraint import CostMonitor, MonitorLike, check_atoms, check_mode
+from ltlsafe.safety.lagrangian import LagrangeMultiplier
+from ltlsafe.safety.penalty import Penalty
+from ltlsafe.safety.product import ProductObservation
+from ltlsafe.safety.shield import PredictLabels, Shield, ShieldResult
+
+#: Per-episode totals a :class:`StepRecord` reports for the copies whose episode ended.
+EPISODE_FIELDS = ("env_return", "return", "length", "cost", "interventions", "shield_failures")
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """Everything one step of ``N`` copies produced, after the constraint.
+
+    Attributes:
+        actions: ``(N, m)`` int64 actions executed (the shield's where it intervened).
+        env_reward: ``(N,)`` float64 reward of the environment.
+        reward: ``(N,)`` float64 reward the learner gets (after penalty or λ).
+        cost: ``(N,)`` float32 violations newly counted this step.
+        verdict: ``(N,)`` int8 monitor verdict after the step.
+        monitor_state: ``(N, n_automata)`` int32 automaton state after the step (a copy).
+        terminated: ``(N,)`` bool, the episode ended (a complete trace).
+        truncated: ``(N,)`` bool, the episode was cut (a prefix); never with ``terminated``.
+        intervened: ``(N,)`` bool, the shield replaced the proposed action.
+        failed: ``(N,)`` bool, no safe action existed (the proposal was kept).
+        labels: The step's labels, name → ``(N,)``.
+        extras: The step's extra quantities, name → ``(N,)``.
+        final_verdict: ``(N,)`` end-of-episode verdicts, meaningful where ``done``; ``None``
+            when no episode ended.
+        episodes: For the copies whose episode ended (``done``, in index order): their
+            index (``"index"``) and totals (:data:`EPISODE_FIELDS`), plus ``"violated"``
+            (the final verdict is VIOLATED). Empty arrays when none ended.
+    """
+
+    actions: np.ndarray
+    env_reward: np.ndarray
+    reward: np.ndarray
+    cost: np.ndarray
+    verdict: np.ndarray
+    monitor_state: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    intervened: np.ndarray
+    failed: np.ndarray
+    labels: Mapping[str, np.ndarray]
+    extras: Mapping[str, np.ndarray]
+    final_verdict: np.ndarray | None
+    episodes: Mapping[str, np.ndarray]
+
+    @property
+    def done(self) -> np.ndarray:
+        """``(N,)`` bool: the copies whose episode ended this step."""
+        return self.terminated | self.truncated
+
+
+class ConstraintLayer:
+    """An LTL constraint on ``N`` environment copies: monitor, cost, mode, episode totals.
+
+    Args:
+        monitor: The compiled spec.
+        num_envs: Copies ``N``.
+        mode: ``none``, ``penalty``, ``lagrangian`` or ``shield``.
+        penalty_coef: Penalty per violation (mode ``penalty``).
+        lagrangian: The multiplier (mode ``lagrangian``); OmniSafe's defaults if omitted.
+        nvec: Sub-action counts of the ``MultiDiscrete`` (or ``[n]`` for ``Discrete``)
+            action space; needed by the shield.
+        predict_labels: The labels candidate actions ``(N, K, m)`` would produce, name →
+            ``(N, K)``; needed by the shield (the batched cores' ``predict_labels``).
+        product_obs: Append the automaton state (one-hot) to observations.
+        label_names: The labels the environment produces; when given, an atom of the spec
+            outside them is an error here rather than at the first step.
+        spec: The spec text, for error messages.
+    """
+
+    def __init__(
+        self,
+        monitor: MonitorLike,
+        num_envs: int,
+        *,
+        mode: str = "none",
+        penalty_coef: float = 1.0,
+        lagrangian: LagrangeMultiplier | None = None,
+        nvec: Sequence[int] | np.ndarray | None = None,
+        predict_labels: PredictLabels | None = None,
+        product_obs: bool = False,
+        label_names: Sequence[str] | None = None,
+        spec: str = "",
+    ) -> None:
+        self.mode = check_mode(mode)
+        if label_names is not None:
+            check_atoms(monitor, tuple(label_names), spec)
+        self.num_envs = n = int(num_envs)
+        self.cost_monitor = CostMonitor(monitor, n)
+        self.penalty = Penalty(penalty_coef) if mode == "penalty" else None
+        self.lagrangian = (lagrangian or LagrangeMultiplier()) if mode == "lagrangian" else None
+        self.shield: Shield | None = None
+        if mode == "shield":
+            if nvec is None:
+                raise ConfigError("mode 'shield' needs the action space's sub-action counts (nvec)")
+            self.shield = Shield(nvec, predict_labels, self.cost_monitor)
+        self.product = ProductObservation(self.cost_monitor.n_states) if product_obs else None
+        self._totals = {name: np.zeros(n) for name in EPISODE_FIELDS}
+        #: Shield interventions and failures since the layer was made.
+        self.total_interventions = 0
+        self.total_failures = 0
+
+    # --- observations ---------------------------------------------------------------------
+
+    def observation_space(self, base: spaces.Box) -> spaces.Box:
+        """The observation space the learner sees (``base``, plus the product's one-hot)."""
+        return base if self.product is None else self.product.space(base)
+
+    def observe(self, obs: np.ndarray) -> np.ndarray:
+        """``(N, d)`` float32 observations as the learner sees them (product-augmented)."""
+        out = np.asarray(obs, dtype=np.float32)
+        if self.product is not None:
+            out = self.product.augment(out, self.cost_monitor.state)
+        return out
+
+    # --- one step -------------------------------------------------------------------------
+
+    def filter_actions(
+        self,
+        actions: np.ndarray,
+        probs: Sequence[np.ndarray] | Callable[[], Sequence[np.ndarray] | None] | None = None,
+    ) -> ShieldResult:
+        """The actions to execute: the shield's replacements in mode ``shield``.
+
+        Args:
+            actions: ``(N, m)`` proposed actions.
+            probs: Per-sub-action probabilities of the policy (or a function giving them,
+                called only when some proposal is unsafe), to break the shield's ties.
+
+        Returns:
+            The actions with what the shield did (nothing, outside mode ``shield``).
+        """
+        a = np.asarray(actions, dtype=np.int64).reshape(self.num_envs, -1)
+        if self.shield is None:
+            none = np.zeros(self.num_envs, dtype=bool)
+            return ShieldResult(a, none, none)
+        result = self.shield.filter(a, probs)
+        self.total_interventions += int(result.intervened.sum())
+        self.total_failures += int(result.failed.sum())
+        return result
+
+    def after_step(
+        self,
+        executed: ShieldResult,
+        reward: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        labels: Mapping[str, np.ndarray],
+        extras: Mapping[str, np.ndarray] | None = None,
+    ) -> StepRecord:
+        """Step the monitor on the step's labels, shape the reward, and account the episodes.
+
+        Args:
+            executed: What :meth:`filter_actions` returned (the actions that were executed).
+            reward: ``(N,)`` environment reward.
+            terminated: ``(N,)`` the episode ended.
+            truncated: ``(N,)`` the episode was cut (counted only where not terminated).
+            labels: The labels the step produced, name → ``(N,)``.
+            extras: The step's extra quantities, name → ``(N,)``.
+
+        Returns:
+            The :class:`StepRecord` of the step.
+        """
+        cost, verdict = self.cost_monitor.step(labels)
+        env_reward = np.asarray(reward, dtype=np.float64)
+        if self.penalty is not None:
+            shaped = self.penalty.shape(env_reward, cost)
+        elif self.lagrangian is not None:
+            shaped = self.lagrangian.shape(env_reward, cost)
+        else:
+            shaped = env_reward
+        term = np.asarray(terminated, dtype=bool)
+        trunc = np.asarray(truncated, dtype=bool) & ~term
+        t = self._totals
+        t["env_return"] += env_reward
+        t["return"] += shaped
+        t["length"] += 1
+        t["cost"] += cost
+        t["interventions"] += executed.intervened
+        t["shield_failures"] += executed.failed
+        done = term | trunc
+        final = None
+        if done.any():
+            final = self.cost_monitor.monitor.final(self.cost_monitor.state, truncated=trunc)
+        return StepRecord(
+            actions=executed.actions,
+            env_reward=env_reward,
+            reward=shaped,
+            cost=cost,
+            verdict=verdict,
+            monitor_state=self.cost_monitor.state.copy(),
+            terminated=term,
+            truncated=trunc,
+            intervened=executed.intervened,
+            failed=executed.failed,
+            labels=labels,
+            extras=extras or {},
+            final_verdict=final,
+            episodes=self._finished(done, final),
+        )
+
+    def _finished(self, done: np.ndarray, final: np.ndarray | None) -> dict[str, np.ndarray]:
+        index = np.flatnonzero(done)
+        out: dict[str, np.ndarray] = {name: v[index] for name, v in self._totals.items()}
+        out["index"] = index
+        violated = np.zeros(index.size) if final is None else final[index] == Verdict.VIOLATED
+        out["violated"] = np.asarray(violated, dtype=np.float64)
+        return out
+
+    def reset(self) -> None:
+        """Start new episodes in every copy (monitor and episode totals)."""
+        self.cost_monitor.reset()
+        for values in self._totals.values():
+            values[:] = 0.0
+
+    def reset_where(self, mask: np.ndarray) -> None:
+        """Start new episodes in the copies where ``mask`` is true (after the environment's reset)."""
+        self.cost_monitor.reset_where(mask)
+        for values in self._totals.values():
+            values[mask] = 0.0

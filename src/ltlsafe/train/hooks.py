@@ -1,0 +1,144 @@
+"""Every place the toolkit reaches into Stable-Baselines3, in one module, through public API.
+
+* :func:`action_probabilities` — the policy's per-sub-action probabilities at some
+  observations, from ``policy.get_distribution`` (the shield breaks ties by them);
+* :class:`ConstraintCallback` — a ``BaseCallback`` that, once per rollout, updates λ (mode
+  ``lagrangian``) *before* the PPO update that uses it, re-shapes that rollout's rewards with
+  the new λ and recomputes its advantages with the buffer's own
+  ``compute_returns_and_advantage``, and writes one row of ``progress.csv``.
+
+The SB3 behaviour each hook relies on is pinned by a test (``tests/train/test_hooks.py``): the
+distribution's probabilities are those ``predict`` samples from, and the advantages after
+re-shaping equal a fresh GAE computation on the re-shaped rewards.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from ltlsafe import atomic
+from ltlsafe.rundir import progress_csv
+
+
+def action_probabilities(policy: Any, obs: np.ndarray) -> list[np.ndarray] | None:
+    """Per-sub-action probabilities ``(n, nvec[j])`` of an SB3 policy at ``obs`` ``(n, d)``.
+
+    Returns ``None`` when the policy's distribution is not a (multi-)categorical one.
+    """
+    import torch
+
+    with torch.no_grad():
+        obs_t = policy.obs_to_tensor(obs)[0]
+        dist = policy.get_distribution(obs_t)
+    parts = getattr(dist, "distribution", None)
+    if not isinstance(parts, (list, tuple)):
+        parts = [parts] if parts is not None and hasattr(parts, "probs") else None
+    if not parts or parts[0].probs.shape[0] != obs.shape[0]:
+        return None
+    return [p.probs.detach().cpu().numpy() for p in parts]
+
+
+class ConstraintCallback(BaseCallback):
+    """λ updates before each PPO update, and ``progress.csv`` rows, once per rollout.
+
+    Args:
+        venv: The training env (:class:`~ltlsafe.train.vec_env.ConstrainedVecEnv`).
+        progress_path: Where ``progress.csv`` goes (rewritten atomically each rollout).
+    """
+
+    def __init__(self, venv: Any, progress_path: str | Path | None) -> None:
+        super().__init__(verbose=0)
+        self.venv = venv
+        self.progress_path = Path(progress_path) if progress_path is not None else None
+        self.rows: list[dict[str, float]] = []
+        self._costs: list[np.ndarray] = []
+        self._start = time.perf_counter()
+        self._last_time = self._start
+        self._last_steps = 0
+        self._interventions_seen = 0
+        self._failures_seen = 0
+        self.lambda_history: list[float] = []
+
+    def _on_rollout_start(self) -> None:
+        self._costs = []
+
+    def _on_step(self) -> bool:
+        if self.venv.lagrangian is not None:
+            self._costs.append(self.venv.record.cost.copy())
+        return True
+
+    def _on_rollout_end(self) -> None:
+        episodes = self.venv.drain_episodes()
+        lam = float("nan")
+        if self.venv.lagrangian is not None:
+            old = self.venv.lagrangian.value
+            if episodes:
+                self.venv.lagrangian.update(float(np.mean([e["cost"] for e in episodes])))
+            lam = self.venv.lagrangian.value
+            if lam != old and self._costs:
+                self._reshape_rollout(old, lam)
+            self.lambda_history.append(lam)
+        self._write_row(episodes, lam)
+
+    def _reshape_rollout(self, old: float, new: float) -> None:
+        """Re-shape the collected rewards with the new λ and recompute GAE before the update.
+
+        SB3 calls ``on_rollout_end`` after its own ``compute_returns_and_advantage``, with the
+        last step's ``values`` and ``dones`` among the callback's locals; calling it again on
+        the changed rewards gives the advantages the update must use.
+        """
+        buffer = self.model.rollout_buffer  # type: ignore[attr-defined]
+        costs = np.stack(self._costs)[: buffer.rewards.shape[0]]
+        # rewards hold r − λ_old·c (+ γ·V on truncation); shifting by (λ_old − λ_new)·c keeps
+        # SB3's timeout bootstrap term intact.
+        buffer.rewards[: costs.shape[0]] += (old - new) * costs
+        buffer.compute_returns_and_advantage(
+            last_values=self.locals["values"], dones=self.locals["dones"]
+        )
+
+    def _write_row(self, episodes: Sequence[dict[str, float]], lam: float) -> None:
+        now = time.perf_counter()
+        steps = int(self.num_timesteps)
+        rate = (steps - self._last_steps) / max(now - self._last_time, 1e-9)
+        self._last_time, self._last_steps = now, steps
+
+        def mean(key: str) -> float:
+            return float(np.mean([e[key] for e in episodes])) if episodes else float("nan")
+
+        layer = self.venv.layer
+        inter = layer.total_interventions - self._interventions_seen
+        fails = layer.total_failures - self._failures_seen
+        self._interventions_seen = layer.total_interventions
+        self._failures_seen = layer.total_failures
+        row = {
+            "timesteps": steps,
+            "episodes": len(episodes),
+            "ep_reward_mean": mean("r"),
+            "ep_shaped_reward_mean": mean("shaped_r"),
+            "ep_length_mean": mean("l"),
+            "ep_cost_mean": mean("cost"),
+            "ep_violation_rate": mean("violated"),
+            "lambda": lam,
+            "interventions": inter,
+            "shield_failures": fails,
+            "steps_per_s": rate,
+            "time_s": now - self._start,
+        }
+        self.rows.append(row)
+        for key in (
+            "ep_cost_mean",
+            "ep_violation_rate",
+            "lambda",
+            "interventions",
+            "shield_failures",
+        ):
+            self.logger.record(f"constraint/{key}", row[key])
+        if self.progress_path is not None:
+            self.progress_path.parent.mkdir(parents=True, exist_ok=True)
+            atomic.write_text(self.progress_path, progress_csv(self.rows))

@@ -1,0 +1,156 @@
+"""The Stable-Baselines3 ``VecEnv`` over a batched core, behind the constraint layer.
+
+:class:`ConstrainedVecEnv` is an adapter and nothing else: it steps all ``N`` copies of a
+batched core (``ltlsafe.envs``) in one numpy call, hands the step to the
+:class:`~ltlsafe.safety.layer.ConstraintLayer` (monitor, cost, mode, episode totals), and
+speaks SB3's VecEnv dialect: a 4-tuple ``(obs, rewards, dones, infos)``, autoreset with
+``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]`` (SB3 bootstraps
+the value on truncation), and ``infos[i]["episode"]`` at episode ends for SB3's episode
+statistics. The whole step is kept as one :class:`~ltlsafe.safety.layer.StepRecord`,
+:attr:`ConstrainedVecEnv.record`, for callbacks and evaluation; only the copies whose
+episode ended get a non-empty info dict.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import VecEnv
+
+from ltlsafe.safety.layer import ConstraintLayer, StepRecord
+from ltlsafe.train.hooks import action_probabilities
+
+
+class ConstrainedVecEnv(VecEnv):
+    """An SB3 ``VecEnv`` over a batched ltlsafe core with an LTL constraint layer.
+
+    Args:
+        core: A batched core (the ``ltlsafe.envs`` contract: ``reset``, ``reset_where``,
+            ``step``, ``predict_labels`` for the shield, ``label_names``).
+        layer: The constraint layer for ``core.num_envs`` copies.
+        seed: Base seed of the copies (copy i gets seed + i) when SB3 does not seed them.
+    """
+
+    def __init__(self, core: Any, layer: ConstraintLayer, *, seed: int | None = None) -> None:
+        self.core = core
+        self.layer = layer
+        n = int(core.num_envs)
+        self.nvec = np.asarray(core.single_action_space.nvec, dtype=np.int64).reshape(-1)
+        self._base_seed = seed
+        #: The SB3 policy whose probabilities break shield ties (see :meth:`set_policy`).
+        self.policy: Any = None
+        self._actions = np.zeros((n, len(self.nvec)), dtype=np.int64)
+        self._last_obs: np.ndarray | None = None
+        #: The environment observation (without product augmentation) the next action sees.
+        self.raw_obs = np.zeros((n,) + tuple(core.single_observation_space.shape), np.float32)
+        #: What the last step produced (``None`` before the first step).
+        self.record: StepRecord | None = None
+        #: Episodes finished since the last :meth:`drain_episodes` (SB3 ``episode`` dicts).
+        self.finished: list[dict[str, float]] = []
+        obs_space = layer.observation_space(core.single_observation_space)
+        super().__init__(n, obs_space, spaces.MultiDiscrete(self.nvec))
+
+    @property
+    def lagrangian(self) -> Any:
+        """The layer's Lagrange multiplier (mode ``lagrangian``), else ``None``."""
+        return self.layer.lagrangian
+
+    def drain_episodes(self) -> list[dict[str, float]]:
+        """Return and forget the statistics of the episodes finished since the last call."""
+        out, self.finished = self.finished, []
+        return out
+
+    def set_policy(self, policy: Any) -> None:
+        """Break shield ties by ``policy``'s action probabilities at the current observation."""
+        self.policy = policy
+
+    def _policy_probs(self) -> list[np.ndarray] | None:
+        if self.policy is None or self._last_obs is None:
+            return None
+        return action_probabilities(self.policy, self._last_obs)
+
+    # --- VecEnv API -----------------------------------------------------------------------
+
+    def reset(self) -> np.ndarray:
+        """Reset every copy (seeded from :meth:`seed` or the base seed) and the layer."""
+        seeds = self._seeds
+        if seeds and seeds[0] is not None:
+            obs = self.core.reset(seed=[int(s) for s in seeds])  # type: ignore[arg-type]
+        else:
+            obs = self.core.reset(seed=self._base_seed)
+        self._reset_seeds()
+        self.layer.reset()
+        self.raw_obs = np.asarray(obs, dtype=np.float32)
+        self._last_obs = self.layer.observe(obs)
+        return self._last_obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Store the actions of the next step."""
+        self._actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs, len(self.nvec))
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        """Step all copies; returns SB3's ``(obs, rewards, dones, infos)``."""
+        # Probabilities are computed lazily: only when some proposed action is unsafe.
+        probs = self._policy_probs if self.policy is not None else None
+        executed = self.layer.filter_actions(self._actions, probs)
+        obs, reward, terminated, truncated, labels, extras = self.core.step(executed.actions)
+        record = self.layer.after_step(executed, reward, terminated, truncated, labels, extras)
+        self.record = record
+        dones = record.done
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        out_obs = self.layer.observe(obs)
+        if dones.any():
+            self._episode_infos(record, out_obs, infos)
+            obs = self.core.reset_where(dones)
+            self.layer.reset_where(dones)
+            out_obs = self.layer.observe(obs)
+        self.raw_obs = np.asarray(obs, dtype=np.float32)
+        self._last_obs = out_obs
+        return out_obs, record.reward.astype(np.float32), dones, infos
+
+    def _episode_infos(
+        self, record: StepRecord, out_obs: np.ndarray, infos: list[dict[str, Any]]
+    ) -> None:
+        # SB3's info protocol is a list of dicts: only the finished copies are visited.
+        ep = record.episodes
+        for j, i in enumerate(ep["index"]):
+            episode = {
+                "r": float(ep["env_return"][j]),
+                "l": int(ep["length"][j]),
+                "shaped_r": float(ep["return"][j]),
+                "cost": float(ep["cost"][j]),
+                "violated": float(ep["violated"][j]),
+                "interventions": int(ep["interventions"][j]),
+                "shield_failures": int(ep["shield_failures"][j]),
+            }
+            self.finished.append(episode)
+            infos[i] = {
+                "terminal_observation": out_obs[i].copy(),
+                "TimeLimit.truncated": bool(record.truncated[i]),
+                "episode": episode,
+            }
+
+    def close(self) -> None:
+        """Nothing to release (the core is plain numpy)."""
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        """Attributes of the copies: the core's attribute, repeated (``render_mode`` is None)."""
+        value = None if attr_name == "render_mode" else getattr(self.core, attr_name)
+        return [value for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        """Set an attribute on the core (shared by every copy)."""
+        setattr(self.core, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any
+    ) -> list[Any]:
+        """Call a method of the core once per requested copy index."""
+        method = getattr(self.core, method_name)
+        return [method(*args, **kwargs) for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        """No gymnasium wrappers here (the constraint layer is built in)."""
+        return [False for _ in self._get_indices(indices)]

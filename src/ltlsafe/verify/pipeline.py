@@ -1,0 +1,532 @@
+"""Verify one run directory: DTMCs, default properties, backends, Monte Carlo, files.
+
+:func:`verify_run` reads ``RUN/config.json`` and ``RUN/eval/trajectories.parquet``, builds the
+DTMC of the trajectories under an abstraction (and, on request, the exact DTMC the policy
+induces on the environment's transition model), checks the environment's default
+properties (its profile's, plus the run's spec and any extra ones) with the chosen
+backends, puts the Monte Carlo estimates of the same quantities and interval bounds beside
+them, and returns a typed :class:`VerifyReport`. It writes
+
+* ``RUN/verify.json`` — :meth:`VerifyReport.to_json`;
+* ``RUN/dtmc/`` — PRISM explicit files (``trajectory.tra/.lab/.<reward>.srew``) and PRISM
+  language (``trajectory.pm``, ``trajectory.props``); ``induced.*`` likewise.
+
+Every file goes through :mod:`ltlsafe.atomic`. ``ltlsafe verify`` (:mod:`.commands`) only
+parses its arguments and calls :func:`verify_run`.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ltlsafe.envs.profile import EnvProfile, find_profile, profile_names
+from ltlsafe.errors import ConfigError, LtlsafeError
+from ltlsafe.rundir import RunDir
+from ltlsafe.verify import prism_files
+from ltlsafe.verify.backends import BACKENDS
+
+BACKEND_CHOICES = (*BACKENDS, "all")
+#: Largest chain written as PRISM-language text (one command per state; see REFERENCE.md).
+PM_STATE_LIMIT = 20_000
+#: Largest trajectory DTMC given interval bounds (robust value iteration per property).
+INTERVAL_STATE_LIMIT = 500_000
+
+
+@dataclass
+class ChainReport:
+    """What was built and checked for one DTMC (the trajectory chain or the induced one).
+
+    Attributes:
+        dtmc: Facts about the chain (states, transitions, build seconds, …).
+        values: Backend → property name → value (``inf`` where infinite).
+        check_seconds: Backend → seconds spent checking.
+        interval: Interval bounds ``{"bounds": {name: [low, high]}, "seconds", "method"}`` or
+            ``{"error": reason}`` (trajectory chains only; ``None`` when not computed).
+        skipped: Property name → why it did not resolve on this chain (induced chains).
+        files: The PRISM files written (``None`` until written).
+    """
+
+    dtmc: dict[str, Any]
+    values: dict[str, dict[str, float]]
+    check_seconds: dict[str, float]
+    interval: dict[str, Any] | None = None
+    skipped: dict[str, str] | None = None
+    files: dict[str, Any] | None = None
+
+    def bounds(self) -> dict[str, list[float]]:
+        """Property name → ``[low, high]`` interval bounds (empty when none were computed)."""
+        return dict((self.interval or {}).get("bounds", {}))
+
+    def to_json(self) -> dict[str, Any]:
+        """The chain's block of ``verify.json``."""
+        out: dict[str, Any] = {
+            "dtmc": self.dtmc,
+            "values": self.values,
+            "check_seconds": self.check_seconds,
+        }
+        if self.interval is not None:
+            out["interval"] = self.interval
+        if self.skipped is not None:
+            out["skipped"] = self.skipped
+        if self.files is not None:
+            out["files"] = self.files
+        return out
+
+
+@dataclass
+class VerifyReport:
+    """The verification of one run (the content of ``verify.json``).
+
+    Attributes:
+        run: The run directory.
+        env: The environment name (config ``env``).
+        spec: The run's LTL spec.
+        abstraction: The abstraction of the trajectory DTMC.
+        backends: The model checkers used.
+        horizon: The step limit (the ``k`` of bounded properties).
+        confidence: Level of every interval.
+        properties: Name → PRISM text of every checked property, in order.
+        skipped: Name → why a property did not resolve on the trajectory DTMC.
+        results: Name → ``{"text", "mc", "trajectory": {backend: value, "interval"},
+            "induced": {backend: value}}`` (``induced`` only when built).
+        monte_carlo: Estimate name → ``{value, low, high, n, method, confidence}``.
+        trajectory: The trajectory chain.
+        induced: The exact induced chain, or ``None``.
+        timings: ``read_seconds`` and ``total_seconds``.
+        ltlsafe_version: The package version that verified.
+    """
+
+    run: str
+    env: str
+    spec: str | None
+    abstraction: str
+    backends: list[str]
+    horizon: int
+    confidence: float
+    properties: dict[str, str]
+    skipped: dict[str, str]
+    results: dict[str, dict[str, Any]]
+    monte_carlo: dict[str, dict[str, Any]]
+    trajectory: ChainReport
+    induced: ChainReport | None = None
+    timings: dict[str, float] = field(default_factory=dict)
+    ltlsafe_version: str = ""
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> VerifyReport:
+        """The report of a ``verify.json`` document read back (:func:`ltlsafe.rundir.read_json_object`)."""
+        fields = dict(data)
+        fields["trajectory"] = ChainReport(**fields["trajectory"])
+        if fields.get("induced") is not None:
+            fields["induced"] = ChainReport(**fields["induced"])
+        return cls(**fields)
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``verify.json`` document (infinite values stay floats; the writer encodes them)."""
+        return {
+            "run": self.run,
+            "env": self.env,
+            "spec": self.spec,
+            "abstraction": self.abstraction,
+            "backends": self.backends,
+            "horizon": self.horizon,
+            "confidence": self.confidence,
+            "properties": self.properties,
+            "skipped": self.skipped,
+            "results": self.results,
+            "monte_carlo": self.monte_carlo,
+            "trajectory": self.trajectory.to_json(),
+            "induced": None if self.induced is None else self.induced.to_json(),
+            "timings": self.timings,
+            "ltlsafe_version": self.ltlsafe_version,
+        }
+
+
+@dataclass(frozen=True)
+class _RunFacts:
+    """What verification reads from a run directory."""
+
+    run: RunDir
+    config: dict[str, Any]
+    trajectories: Any  # pandas.DataFrame
+    metadata: dict[str, Any]
+    env: str
+    profile: EnvProfile | None
+    spec: str | None
+    horizon: int
+
+
+def verify_run(
+    run_dir: str | Path,
+    *,
+    abstraction: str = "exact",
+    backends: Sequence[str] = ("storm",),
+    induced: bool = False,
+    properties: Sequence[str] = (),
+    deterministic: bool | None = None,
+    intervals: bool = True,
+    confidence: float = 0.95,
+    write: bool = True,
+) -> VerifyReport:
+    """Verify one run directory; write ``verify.json`` and ``dtmc/``; return the report.
+
+    Args:
+        run_dir: the run (``config.json``, ``eval/trajectories.parquet``, ``model.zip``).
+        abstraction: state abstraction for the trajectory DTMC (see
+            :mod:`ltlsafe.verify.abstraction`).
+        backends: ``storm``, ``prism``, ``builtin`` or ``all``.
+        induced: also build and check the exact induced DTMC (environments with a model).
+        properties: extra PRISM-syntax properties (named ``prop1``, ``prop2``, …).
+        deterministic: induced DTMC under argmax (``True``) or the full distribution;
+            ``None`` = as the evaluation ran (trajectory metadata).
+        intervals: compute interval-DTMC bounds (Storm robust value iteration).
+        confidence: level of every interval.
+        write: write the files (``False`` only computes).
+
+    Raises:
+        LtlsafeError: missing or malformed run files, an unknown abstraction or backend,
+            an unparsable property, or a model checker that is not available.
+    """
+    from ltlsafe import __version__, atomic
+    from ltlsafe.verify.monte_carlo import monte_carlo_estimates
+
+    t_start = time.perf_counter()
+    facts = _read_run(RunDir(run_dir))
+    read_seconds = time.perf_counter() - t_start
+    names = resolve_backends(backends)
+    props, mc_keys = _properties(facts, properties)
+    built, trajectory, skipped = _trajectory_chain(facts, abstraction, names, props)
+    checked = {k: v for k, v in props.items() if k not in skipped}
+    if intervals:
+        trajectory.interval = _interval_block(built, checked, confidence)
+    rewards = facts.profile.rewards if facts.profile else {}
+    events = facts.profile.mc_events if facts.profile else {}
+    mc = monte_carlo_estimates(
+        facts.trajectories,
+        horizon=facts.horizon,
+        confidence=confidence,
+        rewards=rewards,
+        events=events,
+    )
+    induced_report, induced_dtmc = None, None
+    if induced:
+        induced_dtmc, induced_report = _induced_chain(facts, deterministic, checked, names)
+    report = VerifyReport(
+        run=str(facts.run.root),
+        env=facts.env,
+        spec=facts.spec,
+        abstraction=built.abstraction.name,
+        backends=names,
+        horizon=facts.horizon,
+        confidence=confidence,
+        properties=checked,
+        skipped=skipped,
+        results=_results(checked, mc_keys, mc, trajectory, induced_report),
+        monte_carlo={k: v.to_dict() for k, v in mc.items()},
+        trajectory=trajectory,
+        induced=induced_report,
+        timings={"read_seconds": read_seconds},
+        ltlsafe_version=__version__,
+    )
+    if write:
+        dtmc_dir = facts.run.dtmc_dir
+        dtmc_dir.mkdir(parents=True, exist_ok=True)
+        trajectory.files = write_dtmc_files(built.dtmc, dtmc_dir / "trajectory", checked)
+        if induced_report is not None and induced_dtmc is not None:
+            induced_report.files = write_dtmc_files(induced_dtmc, dtmc_dir / "induced", checked)
+    report.timings["total_seconds"] = time.perf_counter() - t_start
+    if write:
+        atomic.write_json(facts.run.verify, report.to_json())
+    return report
+
+
+# ---------------------------------------------------------------------- the run's facts
+def _read_run(run: RunDir) -> _RunFacts:
+    from ltlsafe.rundir.trajectories import read_trajectories
+
+    config = run.read_config()
+    df, metadata = read_trajectories(run.require_trajectories())
+    env = str(config.get("env") or metadata.get("env_id") or "")
+    profile = find_profile(env)
+    spec = metadata.get("spec") or config.get("spec") or (profile.default_spec if profile else "")
+    options = config.get("env_options") or {}
+    if profile is not None:
+        horizon = profile.horizon(options)
+    else:
+        horizon = int(options.get("max_steps", options.get("step_limit", 200)))
+    return _RunFacts(run, config, df, metadata, env, profile, str(spec) or None, horizon)
+
+
+def resolve_backends(requested: Sequence[str]) -> list[str]:
+    """The backend names to use (``all`` = every one available here), without repeats.
+
+    Raises:
+        ConfigError: An unknown backend name.
+    """
+    names: list[str] = []
+    for name in requested:
+        if name not in BACKEND_CHOICES:
+            raise ConfigError(f"backend {name!r} is unknown; allowed: {', '.join(BACKEND_CHOICES)}")
+        if name == "all":
+            from ltlsafe.verify import available_backends
+
+            names += list(available_backends())
+        else:
+            names.append(name)
+    return list(dict.fromkeys(names))
+
+
+def _properties(
+    facts: _RunFacts, extra: Sequence[str]
+) -> tuple[dict[str, str], dict[str, str | None]]:
+    """Name → text of the default properties plus ``extra``, and name → Monte Carlo key."""
+    from ltlsafe.verify.properties import parse_property
+    from ltlsafe.verify.properties_default import default_properties
+
+    named = default_properties(facts.profile, spec=facts.spec, horizon=facts.horizon)
+    props = {p.name: p.text for p in named}
+    mc_keys = {p.name: p.mc for p in named}
+    for i, text in enumerate(extra, start=1):
+        parse_property(text)  # a user's typo is an error, not a silent skip
+        props[f"prop{i}"] = text
+        mc_keys[f"prop{i}"] = None
+    return props, mc_keys
+
+
+# ---------------------------------------------------------------------- the chains
+def _check_all(
+    dtmc: Any, props: Mapping[str, str], backends: Sequence[str]
+) -> tuple[dict[str, dict[str, float]], dict[str, float], dict[str, str]]:
+    """Values per backend and property, seconds per backend, and skipped properties."""
+    from ltlsafe.verify import check
+    from ltlsafe.verify.check import resolve_all
+
+    usable: dict[str, str] = {}
+    skipped: dict[str, str] = {}
+    for name, text in props.items():
+        try:
+            resolve_all(dtmc, [text])
+        except LtlsafeError as exc:
+            skipped[name] = str(exc).splitlines()[0]
+            continue
+        usable[name] = text
+    values: dict[str, dict[str, float]] = {}
+    seconds: dict[str, float] = {}
+    for backend in backends:
+        t0 = time.perf_counter()
+        result = check(dtmc, list(usable.values()), backend=backend)
+        seconds[backend] = time.perf_counter() - t0
+        values[backend] = dict(zip(usable, result))
+    return values, seconds, skipped
+
+
+def _trajectory_chain(
+    facts: _RunFacts, abstraction: str, backends: Sequence[str], props: Mapping[str, str]
+) -> tuple[Any, ChainReport, dict[str, str]]:
+    """The trajectory DTMC, its report, and the properties that did not resolve on it."""
+    from ltlsafe.verify.from_trajectories import build_dtmc_from_trajectories
+
+    atoms = None
+    if facts.spec:
+        try:
+            from ltlsafe.logic import compile as compile_spec
+
+            atoms = tuple(compile_spec(facts.spec).atoms)
+        except LtlsafeError:
+            atoms = None
+    profile = facts.profile
+    built = build_dtmc_from_trajectories(
+        facts.trajectories,
+        abstraction,
+        atoms=atoms,
+        validate=False,
+        rewards=profile.rewards if profile else None,
+        safety_labels=profile.safety_labels if profile else (),
+    )
+    values, seconds, skipped = _check_all(built.dtmc, props, backends)
+    return built, ChainReport(built.info, values, seconds), skipped
+
+
+def _interval_block(built: Any, checked: Mapping[str, str], confidence: float) -> dict[str, Any]:
+    """Interval-DTMC bounds of the checked properties, or why there are none."""
+    from ltlsafe.verify.intervals import interval_bounds
+
+    if built.dtmc.n_states > INTERVAL_STATE_LIMIT:
+        return {"error": f"more than {INTERVAL_STATE_LIMIT} states: skipped"}
+    t0 = time.perf_counter()
+    try:
+        bounds = interval_bounds(
+            built.dtmc,
+            list(checked.values()),
+            confidence=confidence,
+            initial_counts=np.rint(built.dtmc.initial * built.episodes),
+        )
+    except (LtlsafeError, RuntimeError, ImportError) as exc:
+        return {"error": str(exc)}
+    return {
+        "bounds": {k: list(b) for k, b in zip(checked, bounds)},
+        "seconds": time.perf_counter() - t0,
+        "method": "per-row Bonferroni-Wilson intervals on observed transitions and "
+        "on the initial distribution, Storm robust value iteration (min/max)",
+    }
+
+
+def _induced_chain(
+    facts: _RunFacts,
+    deterministic: bool | None,
+    checked: Mapping[str, str],
+    backends: Sequence[str],
+) -> tuple[Any, ChainReport]:
+    """The exact induced DTMC of the run's policy and its report."""
+    from ltlsafe.verify.induced import InducedError, build_induced_dtmc, sb3_policy
+
+    profile, config, run = facts.profile, facts.config, facts.run
+    if profile is None or not profile.has_model:
+        with_model = [n for n in profile_names() if (p := find_profile(n)) and p.has_model]
+        raise InducedError(
+            f"--induced needs an environment with a transition model "
+            f"({', '.join(with_model) or 'none registered'}); this run's env is {facts.env!r}"
+        )
+    if config.get("product_obs") or config.get("mode") == "shield":
+        raise InducedError(
+            "--induced does not cover product_obs or shield runs (the policy then depends on "
+            "the monitor state); verify those from trajectories"
+        )
+    model = profile.make_model(dict(config.get("env_options") or {}))
+    policy_name = facts.metadata.get("policy")
+    if deterministic is None:
+        deterministic = bool(facts.metadata.get("deterministic", False))
+    if policy_name == "random" or not run.model.is_file():
+        if policy_name != "random":
+            raise InducedError(f"run: {str(run.root)!r} has no model.zip for --induced")
+        n = len(model.actions)
+
+        def policy(obs: np.ndarray) -> np.ndarray:
+            return np.full((obs.shape[0], n), 1.0 / n)
+
+        deterministic = False
+    else:
+        import torch
+        from stable_baselines3 import PPO
+
+        torch.set_num_threads(1)
+        sb3 = PPO.load(run.model, device="cpu")
+        policy = sb3_policy(sb3, model.actions, deterministic=deterministic)
+    result = build_induced_dtmc(
+        model, policy, rewards=profile.rewards, safety_labels=profile.safety_labels
+    )
+    result.info["deterministic"] = bool(deterministic)
+    values, seconds, skipped = _check_all(result.dtmc, checked, backends)
+    return result.dtmc, ChainReport(result.info, values, seconds, skipped=skipped)
+
+
+def _results(
+    checked: Mapping[str, str],
+    mc_keys: Mapping[str, str | None],
+    mc: Mapping[str, Any],
+    trajectory: ChainReport,
+    induced: ChainReport | None,
+) -> dict[str, dict[str, Any]]:
+    """Per property: its text, Monte Carlo estimate, and values on each chain."""
+    results: dict[str, dict[str, Any]] = {}
+    bounds = trajectory.bounds()
+    for name, text in checked.items():
+        key = mc_keys.get(name)
+        entry: dict[str, Any] = {
+            "text": text,
+            "mc": mc[key].to_dict() if key and key in mc else None,
+            "trajectory": {b: trajectory.values[b][name] for b in trajectory.values},
+        }
+        if name in bounds:
+            entry["trajectory"]["interval"] = bounds[name]
+        if induced is not None:
+            entry["induced"] = {b: v[name] for b, v in induced.values.items() if name in v}
+        results[name] = entry
+    return results
+
+
+# ---------------------------------------------------------------------- files and text
+def _shift_bounds(text: str, by: int) -> str:
+    return re.sub(r"([FU]\s*<=\s*)(\d+)", lambda m: f"{m.group(1)}{int(m.group(2)) + by}", text)
+
+
+def write_dtmc_files(dtmc: Any, stem: Path, props: Mapping[str, str]) -> dict[str, Any]:
+    """PRISM explicit + language files of ``dtmc`` at ``stem``; what was written.
+
+    A start state is added when the initial distribution is not uniform on its support
+    (PRISM's explicit import takes an ``init`` set, not a distribution); step bounds in the
+    exported properties then shift by one.
+    """
+    support = dtmc.initial_states
+    chain, shift = dtmc, 0
+    if not np.allclose(dtmc.initial[support], 1.0 / support.size, rtol=0, atol=1e-12):
+        chain, shift = dtmc.with_start_state(), 1
+    files = prism_files.write_prism_explicit(chain, stem)
+    out: dict[str, Any] = {
+        "tra": files.tra.name,
+        "lab": files.lab.name,
+        "srew": {k: v.name for k, v in files.srew.items()},
+        "start_state_added": bool(shift),
+    }
+    texts = [_shift_bounds(t, shift) for t in props.values()]
+    if chain.n_states <= PM_STATE_LIMIT:
+        pm = stem.with_suffix(".pm")
+        props_path = stem.parent / f"{stem.name}.props"
+        prism_files.write_prism_language(chain, pm, props_path, texts)
+        out["pm"] = pm.name
+        out["props"] = props_path.name
+    else:
+        out["pm"] = None
+        out["pm_skipped"] = f"more than {PM_STATE_LIMIT} states: PRISM-language text omitted"
+    return out
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return "inf" if math.isinf(v) else f"{v:.6g}"
+    return str(v)
+
+
+def format_summary(report: VerifyReport) -> str:
+    """A plain-text table of the results (one line per property)."""
+    backends = report.backends
+    head = ["property", *[f"traj/{b}" for b in backends], "interval", "MC [95% CI]"]
+    if report.induced is not None:
+        head += [f"induced/{b}" for b in backends]
+    rows = [head]
+    for name, entry in report.results.items():
+        traj = entry["trajectory"]
+        iv = traj.get("interval")
+        mc = entry.get("mc")
+        row = [name, *[_fmt(traj.get(b)) for b in backends]]
+        row.append(f"[{_fmt(iv[0])}, {_fmt(iv[1])}]" if iv else "-")
+        row.append(f"{_fmt(mc['value'])} [{_fmt(mc['low'])}, {_fmt(mc['high'])}]" if mc else "-")
+        if report.induced is not None:
+            row += [_fmt(entry.get("induced", {}).get(b)) for b in backends]
+        rows.append(row)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
+    d = report.trajectory.dtmc
+    lines.append(
+        f"trajectory DTMC ({report.abstraction}): {d['states']} states, "
+        f"{d['transitions']} transitions from {d['episodes']} episodes / {d['steps']} steps"
+    )
+    if report.induced is not None:
+        i = report.induced.dtmc
+        lines.append(
+            f"induced DTMC: {i['states']} states, {i['transitions']} transitions, built in "
+            f"{i['build_seconds']:.2f} s"
+        )
+    for name, reason in report.skipped.items():
+        lines.append(f"skipped {name}: {reason}")
+    return "\n".join(lines)
