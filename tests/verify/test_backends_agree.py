@@ -50,7 +50,9 @@ PROPERTIES = [
 def agree(a: float, b: float, rel: float = 1e-6) -> bool:
     if math.isinf(a) or math.isinf(b):
         return a == b
-    return abs(a - b) <= rel * max(abs(a), abs(b)) + 1e-12
+    # Both solvers stop at ~1e-10 (Storm: relative; builtin: residual), so values near 0
+    # (a probability of 2.5e-6 was seen) need an absolute floor of that size.
+    return abs(a - b) <= rel * max(abs(a), abs(b)) + 1e-10
 
 
 @st.composite
