@@ -133,7 +133,9 @@ def test_generic_packages_name_no_environment() -> None:
                 if words & ENVIRONMENT_WORDS:
                     found.append(f"{path.relative_to(PACKAGE)}:{node.lineno} {node.value!r}")
     # The one allowed: the default of TrainConfig.env, the product's first environment.
-    assert found == ["train/config.py:37 'serving'"], found
+    assert [f.split(":")[0] + f.split(" ", 1)[1] for f in found] == ["train/config.py'serving'"], (
+        found
+    )
 
 
 @pytest.mark.parametrize("module", sorted(MODULES))

@@ -3,8 +3,10 @@
 The pinned files in ``tests/data/pinned/`` were written by this test (``LTLSAFE_UPDATE_PINNED=1
 pytest tests/test_pinned_outputs.py``) before the package's internals were restructured; a
 refactor that changes no behaviour must reproduce them. Timings, paths and versions are
-dropped before comparing; every other value must be equal (floats to 1e-9 relative, which
-is exact up to printing for the JSON round trip).
+dropped before comparing; every other pinned value must be equal (floats to 1e-9 relative,
+which is exact up to printing for the JSON round trip); new keys may appear. A change that
+is meant to change results (Serving Robots' reward became the task's, with shaping moved to
+the learner) re-pins the affected files and says so in its commit.
 
 The cases cover each seam the constraint layer and the verifier cross: every mode
 (the shield's tie-break by the policy's probabilities, the Lagrangian's re-shaped rollout),
@@ -25,6 +27,7 @@ import pandas as pd
 import pytest
 
 from ltlsafe.cli import main
+from ltlsafe.rundir import RunDir
 
 PINNED = Path(__file__).parent / "data" / "pinned"
 UPDATE = os.environ.get("LTLSAFE_UPDATE_PINNED") == "1"
@@ -79,7 +82,11 @@ CASES: dict[str, tuple[list[str], list[str], list[str]]] = {
         ["--stochastic"],
         ["--induced", "--backend", "builtin"],
     ),
-    "nuclear-random": (["env=nuclear", "mode=none", "seed=10"], ["--random"], ["--induced"]),
+    "nuclear-random": (
+        ["env=nuclear", "mode=none", "seed=10"],
+        ["--random"],
+        ["--induced", "--policy", "random"],
+    ),
 }
 
 #: Keys whose values depend on the machine or the moment, not on the computation.
@@ -105,12 +112,13 @@ def _stable(obj: Any) -> Any:
     return obj
 
 
-def _outputs(run: Path) -> dict[str, Any]:
-    rows = list(csv.DictReader((run / "progress.csv").open()))
-    frame = pd.read_parquet(run / "eval" / "trajectories.parquet")
+def _outputs(run: Path, policy: str) -> dict[str, Any]:
+    files = RunDir(run, policy)
+    rows = list(csv.DictReader(files.progress.open()))
+    frame = pd.read_parquet(files.trajectories)
     return {
-        "summary": json.loads((run / "eval" / "summary.json").read_text()),
-        "verify": _stable(json.loads((run / "verify.json").read_text())),
+        "summary": json.loads(files.summary.read_text()),
+        "verify": _stable(json.loads(files.verify.read_text())),
         "progress": [{k: v for k, v in r.items() if k not in PROGRESS_VOLATILE} for r in rows],
         "trajectories": {
             "columns": list(frame.columns),
@@ -122,8 +130,10 @@ def _outputs(run: Path) -> dict[str, Any]:
 
 def _assert_same(got: Any, want: Any, where: str) -> None:
     if isinstance(want, dict):
+        # New keys may appear (a file can grow); every pinned key keeps its value.
         assert isinstance(got, dict), where
-        assert sorted(got) == sorted(want), f"{where}: keys {sorted(got)} != {sorted(want)}"
+        missing = sorted(set(want) - set(got))
+        assert not missing, f"{where}: keys {missing} are gone"
         for key in want:
             _assert_same(got[key], want[key], f"{where}.{key}")
     elif isinstance(want, list):
@@ -147,7 +157,8 @@ def test_fixed_seed_outputs_are_pinned(tmp_path: Path, case: str) -> None:
     assert main(args) == 0
     assert main(["evaluate", str(run), "--episodes", "6", *evaluate_args]) == 0
     assert main(["verify", str(run), *verify_args]) == 0
-    got = json.loads(json.dumps(_outputs(run)))
+    policy = "random" if "--random" in evaluate_args else "model"
+    got = json.loads(json.dumps(_outputs(run, policy)))
     path = PINNED / f"{case}.json"
     if UPDATE:
         PINNED.mkdir(parents=True, exist_ok=True)

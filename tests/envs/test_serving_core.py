@@ -34,7 +34,7 @@ def test_exact_reproduction_with_other_options() -> None:
         quota=3,
         request_prob=0.2,
         max_steps=40,
-        shaping=0.0,
+        collision_penalty=0.0,
     )
 
 
@@ -172,15 +172,15 @@ def test_requests_never_exceed_the_quota() -> None:
         core.reset_where(out[2] | out[3])
 
 
-def test_shaping_rewards_progress_toward_open_requests() -> None:
+def test_the_potential_is_minus_the_gaps_of_open_requests_and_zero_when_none() -> None:
     core = quiet_core(quota=5, energy_weight=0.0)
     core.set_state(0, positions=[[5.0, 2.0], *FAR[:2]], active=[5])  # seat 5 at (5.0, 5.5)
-    toward = core.step(np.array([[0, 4, 4]]))[1][0]
-    away = core.step(np.array([[4, 4, 4]]))[1][0]
-    assert toward == pytest.approx(0.5 * 0.5) and away == pytest.approx(-0.5 * 0.5)
-    off = quiet_core(quota=5, energy_weight=0.0, shaping=0.0)
-    off.set_state(0, positions=[[5.0, 2.0], *FAR[:2]], active=[5])
-    assert off.step(np.array([[0, 4, 4]]))[1][0] == 0.0
+    assert core.potential()[0] == pytest.approx(-(3.5 - 0.6))
+    reward = core.step(np.array([[0, 4, 4]]))[1][0]
+    assert reward == 0.0  # the environment's reward is the task's: no shaping term in it
+    assert core.potential()[0] == pytest.approx(-(3.0 - 0.6))
+    core.set_state(0, active=[])
+    assert core.potential()[0] == 0.0
 
 
 def test_max_open_limits_simultaneous_requests_and_still_issues_the_quota() -> None:
@@ -197,13 +197,13 @@ def test_max_open_limits_simultaneous_requests_and_still_issues_the_quota() -> N
         ServingRobotsCore(1, max_open=1, initial_requests=2)
 
 
-def test_exact_reproduction_with_max_open_and_assigned_shaping() -> None:
+def test_exact_reproduction_with_max_open_and_the_matching_potential() -> None:
     check_core_matches_single_envs(
-        ServingRobotsCore, num_envs=4, steps=150, max_open=3, shaping_assign=True, seed=3
+        ServingRobotsCore, num_envs=4, steps=150, max_open=3, potential="matching", seed=3
     )
 
 
-def test_assigned_shaping_rewards_committing_to_one_request() -> None:
+def test_matching_potential_rewards_committing_to_one_request() -> None:
     # Robot 0 halfway between two open seats; robot 1 equidistant from both, pushing into
     # the wall (it does not move), so only robot 0's choice changes the potentials.
     opts: dict[str, object] = {
@@ -218,14 +218,22 @@ def test_assigned_shaping_rewards_committing_to_one_request() -> None:
     near.set_state(0, active=[0, 1])
     # Nearest-robot potential: 0.2 closer to seat 1 is 0.2 farther from seat 0 -> nothing,
     # so the dense signal gives a robot between two requests no reason to pick one.
-    assert near.step(act)[1][0] == pytest.approx(0.0, abs=1e-12)
-    assign = quiet_core(**opts, shaping_assign=True)
+    before = near.potential()[0]
+    near.step(act)
+    assert near.potential()[0] == pytest.approx(before, abs=1e-12)
+    assign = quiet_core(**opts, potential="matching")
     assign.set_state(0, active=[0, 1])
     # Matching: robot 0 is paired with the seat it approaches, robot 1 with the other one
-    # (same distance either way), so the step earns shaping x 0.2.
-    assert assign.step(act)[1][0] == pytest.approx(0.5 * 0.2)
-    # Serving telescopes: walking on until seat 1 is served adds its remaining 0.2 gap.
-    assert assign.step(act)[1][0] == pytest.approx(1.0 + 0.5 * 0.2) and assign.served_total[0] == 1
+    # (same distance either way), so the step raises Φ by 0.2.
+    before = assign.potential()[0]
+    assert before == pytest.approx(-(0.4 + 26**0.5 - 0.6))
+    assign.step(act)
+    assert assign.potential()[0] == pytest.approx(before + 0.2)
+    # Serving seat 1: Φ is taken on the whole new state, so seat 0 is now paired with
+    # robot 0 (gap 1.4 − 0.6) instead of robot 1 (gap √26 − 0.6) and Φ jumps with it.
+    reward = assign.step(act)[1][0]
+    assert reward == 1.0 and assign.served_total[0] == 1
+    assert assign.potential()[0] == pytest.approx(-0.8)
 
 
 def test_predict_labels_equals_the_labels_of_stepping() -> None:
@@ -259,7 +267,7 @@ def test_option_errors_name_the_field() -> None:
         "initial_requests": 9,
         "battery_capacity": -1.0,
         "max_open": 14,
-        "shaping_assign": "yes",
+        "potential": "closest",
     }
     for name, value in cases.items():
         with pytest.raises(ConfigError, match=name):

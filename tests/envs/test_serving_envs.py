@@ -17,7 +17,13 @@ from ltlsafe.envs.serving.vector import ServingRobotsVectorEnv
 from ltlsafe.errors import ConfigError
 from ltlsafe.testing import check_env_contract, check_vector_env_autoreset
 
-NON_DEFAULT = {"quota": 3, "request_prob": 0.2, "step_length": 1.0, "shaping": 0.0, "max_steps": 50}
+NON_DEFAULT = {
+    "quota": 3,
+    "request_prob": 0.2,
+    "step_length": 1.0,
+    "potential": "matching",
+    "max_steps": 50,
+}
 
 
 @pytest.mark.parametrize("options", [{}, NON_DEFAULT], ids=["default", "non-default"])

@@ -117,8 +117,9 @@ def test_random_policy_baseline(tmp_path: Path, capsys: pytest.CaptureFixture[st
         )
         == 0
     )
-    summary = json.loads((run / "eval" / "summary.json").read_text())
+    summary = json.loads((run / "eval" / "random" / "summary.json").read_text())
     assert summary["policy"] == "random" and not (run / "model.zip").exists()
+    assert not (run / "eval" / "summary.json").exists()  # the model's place stays empty
     assert summary["metrics"]["collisions_per_episode"]["mean"] == 0.0  # shield on
     assert "5 episodes (random" in capsys.readouterr().out
 
@@ -161,3 +162,30 @@ def test_product_observation_run(tmp_path: Path) -> None:
     # the trajectory keeps the environment's observation; the automaton state has its own columns
     assert sum(c.startswith("obs_") for c in df.columns) == 20
     assert any(c.startswith("monitor_") for c in df.columns)
+
+
+def test_reference_policies_evaluate_beside_the_model(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    _train(_config(tmp_path, "serving", "none"), run, ("env_options.max_steps=200",))
+    assert main(["evaluate", str(run), "--episodes", "4"]) == 0
+    model_summary = (run / "eval" / "summary.json").read_text()
+    assert main(["evaluate", str(run), "--episodes", "16", "--policy", "heuristic"]) == 0
+    heuristic = json.loads((run / "eval" / "heuristic" / "summary.json").read_text())
+    assert heuristic["policy"] == "heuristic" and heuristic["deterministic"] is True
+    assert heuristic["metrics"]["completion_rate"]["rate"] == 1.0
+    assert heuristic["metrics"]["collisions_per_episode"]["mean"] == 0.0
+    assert (run / "eval" / "summary.json").read_text() == model_summary  # untouched
+    assert main(["verify", str(run), "--policy", "heuristic", "--no-intervals"]) == 0
+    assert (run / "eval" / "heuristic" / "verify.json").is_file()
+    assert not (run / "verify.json").exists()
+
+
+def test_unknown_reference_policy_names_the_known_ones(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    _train(_config(tmp_path, "nuclear", "none"), run)
+    assert main(["evaluate", str(run), "--policy", "heuristic"]) == 2
+    err = capsys.readouterr().err
+    assert "no reference policy 'heuristic'" in err and "\n" not in err.strip()
+    assert main(["evaluate", str(run), "--policy", "../x"]) == 2

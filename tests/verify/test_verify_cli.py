@@ -144,17 +144,22 @@ def _nuclear_random_run(tmp_path, episodes: int = 150, seed: int = 3):
         json.dumps({"env": "nuclear", "env_options": {"visit_target": 2}})
     )
     meta = {"env_id": "ltlsafe/NuclearPlant-v0", "spec": "G !exceed", "policy": "random"}
-    write_trajectories(df, run / "eval" / "trajectories.parquet", meta)
+    write_trajectories(df, run / "eval" / "random" / "trajectories.parquet", meta)
     return run
 
 
 def test_induced_nuclear_run_matches_its_monte_carlo(tmp_path):
     run = _nuclear_random_run(tmp_path)
-    result = verify_run(run, backends=("builtin",), induced=True, intervals=False).to_json()
+    result = verify_run(
+        run, backends=("builtin",), induced=True, intervals=False, policy="random"
+    ).to_json()
     induced = result["induced"]
     assert induced["dtmc"]["states"] > 1000
     assert induced["dtmc"]["deterministic"] is False
-    assert (run / "dtmc" / induced["files"]["tra"]).is_file()
+    assert (run / "eval" / "random" / "dtmc" / induced["files"]["tra"]).is_file()
+    assert (run / "eval" / "random" / "verify.json").is_file() and not (
+        run / "verify.json"
+    ).exists()
     for name in ("steps", "battery", "radiation", "exceed"):
         entry = result["results"][name]
         value, mc = entry["induced"]["builtin"], entry["mc"]

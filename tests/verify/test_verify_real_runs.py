@@ -28,9 +28,13 @@ from ltlsafe.verify.pipeline import verify_run
 def test_storm_and_builtin_agree_on_real_trajectories(tmp_path, env, spec, options, abstraction):
     config = TrainConfig.from_dict({"env": env, "spec": spec, "env_options": options})
     run = write_baseline_config(config, tmp_path / "run")
-    evaluate(run, episodes=40, deterministic=False, seed=3, random_policy=True)
+    evaluate(run, episodes=40, deterministic=False, seed=3, policy="random")
     result = verify_run(
-        run, abstraction=abstraction, backends=("storm", "builtin"), intervals=False
+        run,
+        abstraction=abstraction,
+        backends=("storm", "builtin"),
+        intervals=False,
+        policy="random",
     ).to_json()
 
     compared = 0
@@ -51,6 +55,6 @@ def test_storm_and_builtin_agree_on_real_trajectories(tmp_path, env, spec, optio
 
     # Flow conservation: under any count-based abstraction the expected steps to the end is
     # the empirical mean episode length (expected visits of a state = its visits / episodes).
-    df, _ = read_trajectories(run / "eval" / "trajectories.parquet")
+    df, _ = read_trajectories(run / "eval" / "random" / "trajectories.parquet")
     mean_length = df.groupby("episode").size().mean()
     assert result["results"]["steps"]["trajectory"]["storm"] == pytest.approx(mean_length, rel=1e-6)

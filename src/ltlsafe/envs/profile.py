@@ -64,6 +64,8 @@ class EnvProfile:
         core: ``module:Class`` of the batched core, constructed as ``Class(num_envs, **options)``.
         default_spec: The LTL safety spec used when a config leaves ``spec`` empty.
         penalty_coef: Reward subtracted per violation in mode ``penalty`` when unset.
+        shaping: Default weight of potential-based shaping during training (the core's
+            ``potential()``; 0 = none).
         safety_labels: Labels that mark unsafe steps. A DTMC state built from several visits
             carries such a label when *any* visit had it (conservative), and the label exists
             in every DTMC of the environment (all false when never seen).
@@ -75,6 +77,12 @@ class EnvProfile:
         summary_metrics: ``eval/summary.json`` metric name → column summed per episode.
         model: ``module:Class`` of the exact transition model (constructed with the
             environment options), or ``None`` when the environment has none.
+        reference_policies: Policy name → ``module:Class`` of a scripted policy, built as
+            ``Class(**options)`` and called as ``policy(obs (N, d)) -> actions (N, m)``
+            (``ltlsafe evaluate --policy NAME``): what the environment allows, to measure
+            agents by.
+        steps_lower_bound: ``module:function`` called as ``f(seeds, **options)``, giving per
+            seed a number of steps no policy can complete that episode in fewer than.
         horizon_option: The option that is the step limit.
         default_horizon: Its default value.
     """
@@ -84,12 +92,15 @@ class EnvProfile:
     core: str
     default_spec: str
     penalty_coef: float = 1.0
+    shaping: float = 0.0
     safety_labels: tuple[str, ...] = ()
     rewards: Mapping[str, str] = field(default_factory=dict)
     properties: tuple[DefaultProperty, ...] = ()
     mc_events: Mapping[str, tuple[str, str]] = field(default_factory=dict)
     summary_metrics: Mapping[str, str] = field(default_factory=dict)
     model: str | None = None
+    reference_policies: Mapping[str, str] = field(default_factory=dict)
+    steps_lower_bound: str | None = None
     horizon_option: str = "max_steps"
     default_horizon: int = 200
 
@@ -124,6 +135,26 @@ class EnvProfile:
         if self.model is None:
             raise ConfigError(f"environment {self.name!r} has no exact transition model")
         return _load(self.model)(**dict(options or {}))
+
+    def make_policy(self, name: str, options: Mapping[str, Any] | None = None) -> Any:
+        """The reference policy ``name`` under the given environment options.
+
+        Raises:
+            ConfigError: The environment has no such policy (the message lists them).
+        """
+        if name not in self.reference_policies:
+            known = ", ".join(self.reference_policies) or "none"
+            raise ConfigError(
+                f"policy: environment {self.name!r} has no reference policy {name!r}; it has: "
+                f"{known}"
+            )
+        return _load(self.reference_policies[name])(**dict(options or {}))
+
+    def lower_bound(self, seeds: Any, options: Mapping[str, Any] | None = None) -> Any:
+        """Per seed, the steps no policy can complete the episode in fewer than (or ``None``)."""
+        if self.steps_lower_bound is None:
+            return None
+        return _load(self.steps_lower_bound)(seeds, **dict(options or {}))
 
     def horizon(self, options: Mapping[str, Any] | None = None) -> int:
         """The step limit under the given options."""

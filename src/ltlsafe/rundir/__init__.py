@@ -13,6 +13,11 @@ evaluation, verification, sweeps and the report; every layer reaches its files t
     dtmc/                        PRISM files of the checked chains  RunDir.dtmc_dir
     verify.json                  model-checking results             RunDir.verify
 
+An evaluation of any other policy than the run's model (``ltlsafe evaluate RUN --policy
+heuristic``, a random baseline) never touches the model's files: it lives, with its own
+``summary.json``, ``verify.json`` and ``dtmc/``, in ``eval/<policy>/`` —
+``RunDir(path, policy="random")``.
+
 Files are written through :mod:`ltlsafe.atomic`; JSON files keep non-finite floats as
 strings (``"inf"``), which :func:`read_json_object` turns back into floats. The trajectory
 schema is :mod:`ltlsafe.rundir.trajectories`.
@@ -24,13 +29,32 @@ import csv
 import io
 import json
 import os
+import shutil
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ltlsafe.atomic import json_restore
-from ltlsafe.errors import ConfigError
+from ltlsafe.errors import ConfigError, output_error
+
+#: The files and folders that belong to one trained model: a new training run into a folder
+#: that holds any of them would mix two models' results, so it is refused unless forced,
+#: and forcing removes them all first. (A sweep's ``cell.json`` describes the cell, not the
+#: model, and stays.)
+MODEL_FILES: tuple[str, ...] = (
+    "config.json",
+    "run.json",
+    "progress.csv",
+    "model.zip",
+    "tb",
+    "eval",
+    "dtmc",
+    "verify.json",
+    "result.json",
+    "error.txt",
+    "DONE",
+)
 
 #: Columns of ``progress.csv``, one row per rollout.
 PROGRESS_COLUMNS: tuple[str, ...] = (
@@ -49,18 +73,38 @@ PROGRESS_COLUMNS: tuple[str, ...] = (
 )
 
 
+#: The policy a run directory's own files belong to.
+MODEL = "model"
+
+
 @dataclass(frozen=True)
 class RunDir:
     """The paths of one run directory (nothing is created or read on construction).
 
     Args:
         root: The run directory.
+        policy: Whose evaluation and verification the paths name: ``"model"`` (the run's
+            trained model: ``eval/``, ``verify.json``, ``dtmc/``) or another policy's name
+            (``eval/<policy>/`` holds all of them).
     """
 
     root: Path
+    policy: str = MODEL
 
-    def __init__(self, root: str | os.PathLike[str]) -> None:
+    def __init__(self, root: str | os.PathLike[str], policy: str = MODEL) -> None:
+        if not policy or "/" in policy or policy in (".", ".."):
+            raise ConfigError(f"policy: {policy!r} is not a name (one path component)")
         object.__setattr__(self, "root", Path(root))
+        object.__setattr__(self, "policy", policy)
+
+    def for_policy(self, policy: str) -> RunDir:
+        """The same run directory, with the paths of ``policy``'s evaluation."""
+        return RunDir(self.root, policy)
+
+    @property
+    def _results(self) -> Path:
+        """Where this policy's verification lives: the run itself for the model."""
+        return self.root if self.policy == MODEL else self.eval_dir
 
     @property
     def config(self) -> Path:
@@ -84,8 +128,9 @@ class RunDir:
 
     @property
     def eval_dir(self) -> Path:
-        """``eval/``: what the last evaluation wrote."""
-        return self.root / "eval"
+        """``eval/`` (the model's evaluation) or ``eval/<policy>/``."""
+        base = self.root / "eval"
+        return base if self.policy == MODEL else base / self.policy
 
     @property
     def trajectories(self) -> Path:
@@ -100,12 +145,57 @@ class RunDir:
     @property
     def dtmc_dir(self) -> Path:
         """``dtmc/``: PRISM explicit and language files of the checked chains."""
-        return self.root / "dtmc"
+        return self._results / "dtmc"
 
     @property
     def verify(self) -> Path:
         """``verify.json``: model-checking results."""
-        return self.root / "verify.json"
+        return self._results / "verify.json"
+
+    def model_files(self) -> list[Path]:
+        """The :data:`MODEL_FILES` that exist in the folder (an earlier run's results)."""
+        return [self.root / name for name in MODEL_FILES if os.path.lexists(self.root / name)]
+
+    def prepare(self, *, force: bool = False) -> bool:
+        """Make the folder ready for a new training run; ``True`` if it was created here.
+
+        Args:
+            force: Remove an earlier run's files (:data:`MODEL_FILES`) instead of refusing.
+
+        Raises:
+            ConfigError: The path is a file, or the folder holds an earlier run and
+                ``force`` is false (the message names ``--force``).
+            OutputError: The folder cannot be created or cleared.
+        """
+        if self.root.exists() and not self.root.is_dir():
+            raise ConfigError(f"run: {str(self.root)!r} is a file, not a run folder")
+        existing = self.model_files() if self.root.is_dir() else []
+        if existing and not force:
+            names = ", ".join(p.name + ("/" if p.is_dir() else "") for p in existing)
+            raise ConfigError(
+                f"run: {str(self.root)!r} already holds a run ({names}); pass --force to "
+                f"replace it, or choose another folder"
+            )
+        created = not self.root.exists()
+        try:
+            for path in existing:
+                _remove(path)
+            self.root.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise output_error(self.root, exc) from None
+        return created
+
+    def discard(self, *, created: bool) -> None:
+        """Remove what an unfinished run wrote: the whole folder if it was ``created`` by
+        :meth:`prepare`, else only its :data:`MODEL_FILES` (never raises)."""
+        try:
+            if created:
+                shutil.rmtree(self.root, ignore_errors=True)
+            else:
+                for path in self.model_files():
+                    _remove(path)
+        except OSError:
+            pass  # cleaning up after a failure must not hide the failure
 
     def read_config(self) -> dict[str, Any]:
         """The saved training config as a mapping.
@@ -131,11 +221,43 @@ class RunDir:
             ConfigError: The run was not evaluated yet (the message says what to run).
         """
         if not self.trajectories.is_file():
+            rel = self.trajectories.relative_to(self.root)
+            how = "" if self.policy == MODEL else f" --policy {self.policy}"
             raise ConfigError(
-                f"run: {str(self.root)!r} has no eval/trajectories.parquet; run `ltlsafe "
-                f"evaluate {self.root}` first"
+                f"run: {str(self.root)!r} has no {rel}; run `ltlsafe evaluate {self.root}{how}` "
+                "first"
             )
         return self.trajectories
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path)
+    else:
+        path.unlink(missing_ok=True)
+
+
+def check_run_id(run_id: object) -> str:
+    """``run_id`` if it can name a run folder inside a sweep's ``runs/``, else an error.
+
+    A run id is what :func:`ltlsafe.experiments.grid.make_run_id` writes: one path
+    component of letters, digits, ``.``, ``_`` and ``-``, and not ``.`` or ``..``. Ids read
+    back from files (``cell.json``) pass through here before a path is built from them, so
+    a damaged or hostile file cannot point outside the sweep.
+
+    Raises:
+        ConfigError: The id is not a string of that form.
+    """
+    if (
+        not isinstance(run_id, str)
+        or run_id in ("", ".", "..")
+        or not all(ch.isalnum() or ch in "._-" for ch in run_id)
+    ):
+        raise ConfigError(
+            f"run id {run_id!r} is not a run folder name (one path component of letters, "
+            f"digits, '.', '_' and '-')"
+        )
+    return run_id
 
 
 def read_json_object(path: str | os.PathLike[str], *, restore: bool = True) -> dict[str, Any]:
@@ -170,4 +292,4 @@ def progress_csv(rows: Sequence[Mapping[str, Any]]) -> str:
     return buf.getvalue()
 
 
-__all__ = ["PROGRESS_COLUMNS", "RunDir", "progress_csv", "read_json_object"]
+__all__ = ["MODEL", "PROGRESS_COLUMNS", "RunDir", "progress_csv", "read_json_object"]

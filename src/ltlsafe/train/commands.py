@@ -38,6 +38,12 @@ def register(subparsers: Any) -> None:
     train.add_argument(
         "--out", metavar="RUN_DIR", help="run directory (default runs/single/<env>-<mode>-s<seed>)"
     )
+    train.add_argument(
+        "--force",
+        action="store_true",
+        help="replace a run already in RUN_DIR (its model, eval/, dtmc/ and verify.json are "
+        "removed first); without it such a folder is refused",
+    )
     train.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     train.set_defaults(handler=_train)
 
@@ -45,8 +51,12 @@ def register(subparsers: Any) -> None:
         "evaluate",
         help="evaluate a run into eval/trajectories.parquet and eval/summary.json",
         description=(
-            "Run evaluation episodes of a trained run (or of a random policy) through the "
-            "run's constraint layer; write eval/trajectories.parquet and eval/summary.json."
+            "Run evaluation episodes of a trained run's model (or of another policy: random, "
+            "or one of the environment's reference policies such as Serving Robots' "
+            "heuristic) through the run's constraint layer; write eval/trajectories.parquet "
+            "and eval/summary.json (eval/POLICY/ for a policy other than the model). "
+            "model.zip is Stable-Baselines3's format, which unpickles Python objects: load "
+            "only models from sources you trust."
         ),
     )
     ev.add_argument("run", metavar="RUN", help="run directory")
@@ -69,14 +79,24 @@ def register(subparsers: Any) -> None:
         "--seed", type=int, default=None, help="evaluation seed (default: the run's seed + 1000000)"
     )
     ev.add_argument(
+        "--policy",
+        default="model",
+        metavar="NAME",
+        help="who acts: model (default: the run's model.zip), random, or a reference policy "
+        "of the environment (serving: heuristic); results of any policy but the model go to "
+        "RUN/eval/NAME/",
+    )
+    ev.add_argument(
         "--random",
-        action="store_true",
-        help="evaluate a uniformly random policy (a baseline; no model needed)",
+        dest="policy",
+        action="store_const",
+        const="random",
+        help="the same as --policy random",
     )
     ev.add_argument(
         "--config",
         metavar="FILE",
-        help="with --random: create RUN from this config file first",
+        help="with a policy other than the model: create RUN from this config file first",
     )
     ev.add_argument(
         "--set",
@@ -106,7 +126,7 @@ def _train(args: argparse.Namespace) -> int:
     config.check_environment()  # fail on a bad spec/option before importing torch
     from ltlsafe.train.run import train
 
-    result = train(config, out)
+    result = train(config, out, force=args.force)
     lam = f", final λ {result.final_lambda:.4g}" if result.final_lambda is not None else ""
     shield = (
         f", {result.interventions} shield interventions ({result.shield_failures} failures)"
@@ -122,11 +142,15 @@ def _train(args: argparse.Namespace) -> int:
 
 def _evaluate(args: argparse.Namespace) -> int:
     from ltlsafe.errors import ConfigError
+    from ltlsafe.rundir import RunDir
     from ltlsafe.train.evaluate import evaluate, write_baseline_config
 
     if args.config:
-        if not args.random:
-            raise ConfigError("--config: only with --random (a trained run has its own config)")
+        if args.policy == "model":
+            raise ConfigError(
+                "--config: only with --policy random or a reference policy (a trained run has "
+                "its own config)"
+            )
         from ltlsafe.train.config import TrainConfig
 
         write_baseline_config(TrainConfig.load(args.config, args.overrides), args.run)
@@ -135,7 +159,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         episodes=args.episodes,
         deterministic=args.deterministic,
         seed=args.seed,
-        random_policy=args.random,
+        policy=args.policy,
     )
     m = summary["metrics"]
     reward = m["episode_reward"]
@@ -144,7 +168,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         f"reward {reward['mean']:.3f} [{reward['ci95'][0]:.3f}, {reward['ci95'][1]:.3f}], "
         f"completion {m['completion_rate']['rate']:.2%}, "
         f"violations/episode {m['violations_per_episode']['mean']:.3f}",
-        f"wrote {Path(args.run) / 'eval' / 'trajectories.parquet'} and summary.json",
+        f"wrote {RunDir(args.run, args.policy).trajectories} and summary.json",
     ]
     print("\n".join(lines))
     return 0

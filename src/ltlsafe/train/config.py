@@ -29,6 +29,9 @@ from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.safety.constraint import MODES
 from ltlsafe.safety.lagrangian import DEFAULT_COST_LIMIT, DEFAULT_INITIAL, DEFAULT_LR
 
+#: The largest seed numpy's global generator (and so SB3's ``set_random_seed``) accepts.
+MAX_SEED = 2**32 - 1
+
 
 @dataclass
 class TrainConfig:
@@ -60,6 +63,9 @@ class TrainConfig:
 
     shield_tiebreak: str = "policy"
     """How the shield breaks ties between equally close safe actions: ``policy`` (most probable) or ``fixed`` (fixed order)."""
+
+    shaping: float | None = None
+    """Weight w of potential-based shaping: the learner gets r + w·(γ·Φ(s′) − Φ(s)) with PPO's γ, for environments whose core has potential() (Serving Robots); empty = the environment's default (serving 0.5, others 0). Reported rewards never include it."""
 
     product_obs: bool = False
     """Append the monitor's automaton state (one-hot) to the observation (product MDP)."""
@@ -148,6 +154,8 @@ class TrainConfig:
             data = yaml.safe_load(p.read_text(encoding="utf-8")) or {}
         except OSError as exc:
             raise ConfigError(f"config: cannot read {p}: {exc.strerror}") from exc
+        except UnicodeDecodeError:
+            raise ConfigError(f"config: {p} is not a text file (YAML or JSON)") from None
         except yaml.YAMLError as exc:
             raise ConfigError(f"config: {p} is not valid YAML: {exc}") from exc
         if not isinstance(data, dict):
@@ -185,6 +193,11 @@ class TrainConfig:
         return self.profile.penalty_coef if self.penalty_coef is None else self.penalty_coef
 
     @property
+    def resolved_shaping(self) -> float:
+        """The shaping weight in use (the environment's default when unset)."""
+        return self.profile.shaping if self.shaping is None else self.shaping
+
+    @property
     def horizon(self) -> int:
         """The environment's step limit under ``env_options``."""
         return self.profile.horizon(self.env_options)
@@ -209,9 +222,15 @@ class TrainConfig:
             _non_negative(name, getattr(self, name))
         if self.penalty_coef is not None:
             _non_negative("penalty_coef", self.penalty_coef)
+        if self.shaping is not None:
+            _non_negative("shaping", self.shaping)
         for name in ("total_timesteps", "n_envs", "n_steps", "batch_size", "n_epochs"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name}: must be an integer >= 1, got {getattr(self, name)!r}")
+        if self.batch_size < 2:
+            # PPO normalises advantages within a minibatch: one sample has no spread
+            # (SB3 asserts batch_size > 1).
+            raise ConfigError(f"batch_size: must be an integer >= 2, got {self.batch_size!r}")
         if self.batch_size > self.n_envs * self.n_steps:
             raise ConfigError(
                 f"batch_size: {self.batch_size} is larger than a rollout "
@@ -229,8 +248,9 @@ class TrainConfig:
             raise ConfigError(
                 f"net_arch: must be a non-empty list of positive sizes, got {self.net_arch!r}"
             )
-        if self.seed < 0:
-            raise ConfigError(f"seed: must be >= 0, got {self.seed!r}")
+        if not 0 <= self.seed <= MAX_SEED:
+            # numpy's and SB3's global seeding take 32-bit seeds only.
+            raise ConfigError(f"seed: must lie in [0, {MAX_SEED}] (2**32 - 1), got {self.seed!r}")
         if not isinstance(self.env_options, dict):
             raise ConfigError("env_options: must be a mapping of option names to values")
 

@@ -1,9 +1,13 @@
-"""Evaluate a trained run (or a random policy) into trajectories and a summary with CIs.
+"""Evaluate a trained run — or a reference policy — into trajectories and a summary with CIs.
 
-``evaluate(run_dir, episodes=100, deterministic=True, seed=None)`` runs ``episodes``
-episodes *in parallel* — one batched-core copy per episode, copy ``i`` seeded ``seed + i`` —
-through the same constraint layer the run trained with (the shield stays on in a shield run;
-penalty and λ shape the recorded ``reward`` column), and writes
+``evaluate(run_dir, episodes=100, deterministic=True, seed=None, policy="model")`` runs
+``episodes`` episodes *in parallel* — one batched-core copy per episode, copy ``i`` seeded
+``seed + i`` — through the same constraint layer the run trained with (the shield stays on
+in a shield run; penalty and λ shape the recorded ``reward`` column), with the run's model
+or another policy acting: ``random`` (uniform actions) or one of the environment's
+reference policies (its profile's ``reference_policies``, e.g. Serving Robots'
+``heuristic``). It writes (``eval/<policy>/`` instead of ``eval/`` for any policy but the
+model, so a baseline never overwrites the model's results)
 
 * ``run_dir/eval/trajectories.parquet`` — one row per step, the schema of
   :mod:`ltlsafe.rundir.trajectories` (docs/contracts.md),
@@ -19,7 +23,7 @@ mode and seed give a byte-identical ``summary.json``.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -28,7 +32,7 @@ import numpy as np
 from ltlsafe import __version__, atomic
 from ltlsafe.errors import ConfigError
 from ltlsafe.logic.monitor import Verdict
-from ltlsafe.rundir import RunDir
+from ltlsafe.rundir import MODEL, RunDir
 from ltlsafe.stats import describe_mean, describe_rate
 from ltlsafe.train.config import TrainConfig
 
@@ -46,87 +50,123 @@ def load_config(run_dir: str | os.PathLike[str]) -> TrainConfig:
     return TrainConfig.from_dict(RunDir(run_dir).read_config())
 
 
+class RandomPolicy:
+    """Uniformly random sub-actions, seeded: the floor every learner must beat.
+
+    Args:
+        nvec: Sub-action counts, e.g. ``[8, 8, 8]``.
+        seed: Seed of the generator.
+    """
+
+    def __init__(self, nvec: Iterable[int], seed: int | None = 0) -> None:
+        self.nvec = np.asarray(list(nvec), dtype=np.int64)
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Actions ``(N, len(nvec))`` for ``N = len(obs)``."""
+        return self.rng.integers(0, self.nvec, size=(len(obs), len(self.nvec)))
+
+
 def evaluate(
     run_dir: str | os.PathLike[str],
     episodes: int = 100,
     deterministic: bool = True,
     seed: int | None = None,
     *,
+    policy: str = MODEL,
     random_policy: bool = False,
 ) -> dict[str, Any]:
-    """Evaluate the run's model (or a uniformly random policy) and write ``eval/``.
+    """Evaluate the run's model (or another policy) and write its evaluation files.
 
     Args:
-        run_dir: A run directory (``config.json``, and ``model.zip`` unless random).
+        run_dir: A run directory (``config.json``, and ``model.zip`` for the model).
         episodes: Number of evaluation episodes (≥ 1).
-        deterministic: Greedy actions (``True``) or sampled from the policy.
+        deterministic: Greedy actions (``True``) or sampled from the model's policy.
         seed: Evaluation seed; default ``config.seed + 1_000_000``.
-        random_policy: Ignore the model; act uniformly at random (a baseline).
+        policy: ``model``, ``random`` or a reference policy of the environment.
+        random_policy: Same as ``policy="random"`` (kept for callers of the first API).
 
     Returns:
-        The summary (also written to ``eval/summary.json``).
+        The summary (also written to ``eval/summary.json``, or ``eval/<policy>/...``).
     """
     from ltlsafe.rundir.trajectories import write_trajectories
     from ltlsafe.train.run import build_venv, seed_everything
 
     if episodes < 1:
         raise ConfigError(f"episodes: must be >= 1, got {episodes}")
-    out = Path(run_dir)
-    run = RunDir(out)
-    config = load_config(out)
+    policy = "random" if random_policy else policy
+    run = RunDir(run_dir, policy)
+    config = load_config(run_dir)
     seed = config.seed + EVAL_SEED_OFFSET if seed is None else int(seed)
     seed_everything(seed)
     venv = build_venv(config, num_envs=episodes, seed=seed)
     if venv.lagrangian is not None:
         # The recorded ``reward`` is what the agent was trained on at the end: r − λ_final·c.
         venv.lagrangian.value = _final_lambda(run, venv.lagrangian.value)
-    model = None
-    if not random_policy:
-        from stable_baselines3 import PPO
-
-        model_path = run.model
-        if not model_path.is_file():
-            raise ConfigError(f"run: {out} has no model.zip; train it first or use --random")
-        model = PPO.load(model_path, device="cpu")
-        if config.mode == "shield" and config.shield_tiebreak == "policy":
-            venv.set_policy(model.policy)
-    rng = np.random.default_rng(seed)
+    actor = _actor(run, config, venv, deterministic, seed)
     sums = dict(config.profile.summary_metrics)
-    frame, per_episode = rollout(venv, model, episodes, deterministic, rng, sums=sums.values())
-    policy = "random" if random_policy else out.name
+    frame, per_episode = rollout(venv, actor, episodes, sums=sums.values())
+    name = run.root.name if policy == MODEL else policy
+    greedy = bool(deterministic) if policy == MODEL else policy != "random"
     metadata = {
         "env_id": config.env_id,
         "env_options": config.env_options,
         "spec": config.resolved_spec,
-        "policy": policy,
-        "deterministic": bool(deterministic) and not random_policy,
+        "policy": name,
+        "deterministic": greedy,
         "seed": seed,
         "episodes": episodes,
         "ltlsafe_version": __version__,
         "mode": config.mode,
     }
     write_trajectories(frame, run.trajectories, metadata)
-    summary = summarize(per_episode, sums)
     summary = {
-        "policy": policy,
+        "policy": name,
         "mode": config.mode,
         "env": config.env,
         "spec": config.resolved_spec,
         "episodes": episodes,
-        "deterministic": metadata["deterministic"],
+        "deterministic": greedy,
         "seed": seed,
-        "metrics": summary,
+        "metrics": summarize(per_episode, sums),
     }
     atomic.write_json(run.summary, summary)
     return summary
 
 
+def _actor(
+    run: RunDir, config: TrainConfig, venv: Any, deterministic: bool, seed: int
+) -> Callable[[np.ndarray], np.ndarray]:
+    """``obs -> actions`` of the policy ``run.policy`` names."""
+    if run.policy == "random":
+        return RandomPolicy(venv.nvec, seed)
+    if run.policy != MODEL:
+        reference: Callable[[np.ndarray], np.ndarray] = config.profile.make_policy(
+            run.policy, config.env_options
+        )
+        return reference
+    from stable_baselines3 import PPO
+
+    if not run.model.is_file():
+        raise ConfigError(
+            f"run: {str(run.root)!r} has no model.zip; train it first or evaluate another "
+            "policy (--policy random)"
+        )
+    model = PPO.load(run.model, device="cpu")
+    if config.mode == "shield" and config.shield_tiebreak == "policy":
+        venv.set_policy(model.policy)
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        actions, _ = model.predict(obs, deterministic=deterministic)
+        return np.asarray(actions)
+
+    return act
+
+
 def rollout(
     venv: Any,
-    model: Any,
+    actor: Callable[[np.ndarray], np.ndarray],
     episodes: int,
-    deterministic: bool,
-    rng: np.random.Generator,
     *,
     sums: Iterable[str] = (),
 ) -> tuple[pd.DataFrame, dict[str, np.ndarray]]:
@@ -134,10 +174,8 @@ def rollout(
 
     Args:
         venv: A :class:`~ltlsafe.train.vec_env.ConstrainedVecEnv` with one copy per episode.
-        model: An SB3 model, or ``None`` for a uniformly random policy.
+        actor: ``obs (N, d) -> actions (N, m)`` (the observations the learner sees).
         episodes: The number of copies.
-        deterministic: Greedy actions.
-        rng: Random source of the random policy.
         sums: Trajectory columns (``label:<name>`` or an extra) whose per-episode sum is
             returned too (the profile's summary metrics).
 
@@ -150,7 +188,6 @@ def rollout(
 
     n = venv.num_envs
     obs = venv.reset()
-    nvec = venv.nvec
     active = np.ones(n, dtype=bool)
     t = np.zeros(n, dtype=np.int64)
     chunks: list[dict[str, np.ndarray]] = []
@@ -160,11 +197,7 @@ def rollout(
         if not active.any():
             break
         raw = venv.raw_obs.copy()
-        if model is None:
-            actions = rng.integers(0, nvec, size=(n, len(nvec)))
-        else:
-            actions, _ = model.predict(obs, deterministic=deterministic)
-        obs, _, _, _ = venv.step(actions)
+        obs, _, _, _ = venv.step(actor(obs))
         record = venv.record
         idx = np.flatnonzero(active)
         row = _step_rows(raw, record, idx, t)

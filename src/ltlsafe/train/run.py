@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from ltlsafe import __version__, atomic
+from ltlsafe.errors import ConfigError
 from ltlsafe.rundir import RunDir
 from ltlsafe.train.config import TrainConfig, make_core
 
@@ -79,14 +80,24 @@ def package_versions() -> dict[str, str]:
 
 
 def seed_everything(seed: int) -> None:
-    """Seed Python, numpy and torch, one torch thread, deterministic torch ops."""
+    """Seed Python, numpy and torch, one torch thread, deterministic torch ops.
+
+    numpy's global generator takes seeds below 2**32 only, so a larger seed (an evaluation
+    seed offset from a training seed near the top) seeds it modulo 2**32; seeds below keep
+    their value.
+
+    Raises:
+        ConfigError: A negative seed.
+    """
     import torch
     from stable_baselines3.common.utils import set_random_seed
 
+    if int(seed) < 0:
+        raise ConfigError(f"seed: must be >= 0, got {seed!r}")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     torch.set_num_threads(1)  # 2 threads on a busy 2-core box is 10-50x slower (REFERENCE.md)
     torch.use_deterministic_algorithms(True, warn_only=True)
-    set_random_seed(seed)
+    set_random_seed(int(seed) % 2**32)
 
 
 def build_layer(config: TrainConfig, core: Any) -> Any:
@@ -116,11 +127,17 @@ def build_layer(config: TrainConfig, core: Any) -> Any:
 
 def build_venv(config: TrainConfig, num_envs: int | None = None, seed: int | None = None) -> Any:
     """The batched core of ``config`` behind the constraint layer, as an SB3 ``VecEnv``."""
+    from ltlsafe.train.shaping import PotentialShaping
     from ltlsafe.train.vec_env import ConstrainedVecEnv
 
     core = make_core(config, num_envs)
+    weight = config.resolved_shaping
+    shaping = PotentialShaping(core, weight, config.gamma) if weight > 0 else None
     return ConstrainedVecEnv(
-        core, build_layer(config, core), seed=config.seed if seed is None else seed
+        core,
+        build_layer(config, core),
+        seed=config.seed if seed is None else seed,
+        shaping=shaping,
     )
 
 
@@ -157,24 +174,43 @@ def _tensorboard_available() -> bool:
     return True
 
 
-def train(config: TrainConfig, run_dir: str | os.PathLike[str]) -> RunResult:
+def train(
+    config: TrainConfig, run_dir: str | os.PathLike[str], *, force: bool = False
+) -> RunResult:
     """Train PPO under ``config`` and write the run directory.
 
     Args:
         config: A :class:`TrainConfig` (validated again here, with the environment and spec).
-        run_dir: Folder to write (created; existing files are replaced).
+        run_dir: Folder to write (created). A folder that already holds a run (any of
+            :data:`ltlsafe.rundir.MODEL_FILES`) is refused, so that no result of another
+            model stays beside the new one.
+        force: Remove an earlier run's files first instead of refusing.
 
     Returns:
         A :class:`RunResult`.
 
     Raises:
-        ConfigError: Before any training, for a bad field, environment option or spec.
+        ConfigError: Before any training, for a bad field, environment option or spec, or
+            a folder that holds a run (without ``force``).
+        OutputError: A file of the run cannot be written (full or read-only disk); what
+            the run wrote so far is removed.
     """
     config.validate()
     config.check_environment()
-    out = Path(run_dir)
-    run = RunDir(out)
-    out.mkdir(parents=True, exist_ok=True)
+    run = RunDir(run_dir)
+    created = run.prepare(force=force)
+    try:
+        return _train_into(config, run)
+    except BaseException:
+        # A run without its model (disk full, Ctrl-C, a crash) is not a run: leave nothing
+        # that a later evaluate or sweep could mistake for one.
+        run.discard(created=created)
+        raise
+
+
+def _train_into(config: TrainConfig, run: RunDir) -> RunResult:
+    """The training itself, into a prepared run folder."""
+    out = run.root
     atomic.write_json(run.config, config.to_dict())
 
     seed_everything(config.seed)

@@ -8,7 +8,9 @@ speaks SB3's VecEnv dialect: a 4-tuple ``(obs, rewards, dones, infos)``, autores
 the value on truncation), and ``infos[i]["episode"]`` at episode ends for SB3's episode
 statistics. The whole step is kept as one :class:`~ltlsafe.safety.layer.StepRecord`,
 :attr:`ConstrainedVecEnv.record`, for callbacks and evaluation; only the copies whose
-episode ended get a non-empty info dict.
+episode ended get a non-empty info dict. With a :class:`~ltlsafe.train.shaping.
+PotentialShaping`, the rewards handed to SB3 also carry the potential-based shaping term
+(the record keeps the environment's and the constraint's rewards without it).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from ltlsafe.safety.layer import ConstraintLayer, StepRecord
 from ltlsafe.train.hooks import action_probabilities
+from ltlsafe.train.shaping import PotentialShaping
 
 
 class ConstrainedVecEnv(VecEnv):
@@ -31,11 +34,20 @@ class ConstrainedVecEnv(VecEnv):
             ``step``, ``predict_labels`` for the shield, ``label_names``).
         layer: The constraint layer for ``core.num_envs`` copies.
         seed: Base seed of the copies (copy i gets seed + i) when SB3 does not seed them.
+        shaping: Potential-based shaping of the learner's reward, or ``None``.
     """
 
-    def __init__(self, core: Any, layer: ConstraintLayer, *, seed: int | None = None) -> None:
+    def __init__(
+        self,
+        core: Any,
+        layer: ConstraintLayer,
+        *,
+        seed: int | None = None,
+        shaping: PotentialShaping | None = None,
+    ) -> None:
         self.core = core
         self.layer = layer
+        self.shaping = shaping
         n = int(core.num_envs)
         self.nvec = np.asarray(core.single_action_space.nvec, dtype=np.int64).reshape(-1)
         self._base_seed = seed
@@ -82,6 +94,8 @@ class ConstrainedVecEnv(VecEnv):
             obs = self.core.reset(seed=self._base_seed)
         self._reset_seeds()
         self.layer.reset()
+        if self.shaping is not None:
+            self.shaping.restart()
         self.raw_obs = np.asarray(obs, dtype=np.float32)
         self._last_obs = self.layer.observe(obs)
         return self._last_obs
@@ -98,6 +112,9 @@ class ConstrainedVecEnv(VecEnv):
         obs, reward, terminated, truncated, labels, extras = self.core.step(executed.actions)
         record = self.layer.after_step(executed, reward, terminated, truncated, labels, extras)
         self.record = record
+        learner_reward = record.reward
+        if self.shaping is not None:
+            learner_reward = learner_reward + self.shaping.term()
         dones = record.done
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         out_obs = self.layer.observe(obs)
@@ -105,10 +122,12 @@ class ConstrainedVecEnv(VecEnv):
             self._episode_infos(record, out_obs, infos)
             obs = self.core.reset_where(dones)
             self.layer.reset_where(dones)
+            if self.shaping is not None:
+                self.shaping.restart()
             out_obs = self.layer.observe(obs)
         self.raw_obs = np.asarray(obs, dtype=np.float32)
         self._last_obs = out_obs
-        return out_obs, record.reward.astype(np.float32), dones, infos
+        return out_obs, learner_reward.astype(np.float32), dones, infos
 
     def _episode_infos(
         self, record: StepRecord, out_obs: np.ndarray, infos: list[dict[str, Any]]

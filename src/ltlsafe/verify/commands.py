@@ -68,6 +68,13 @@ def register(subparsers: Any) -> None:
         help="induced DTMC under the policy's full action distribution",
     )
     p.add_argument("--no-intervals", action="store_true", help="skip the interval-DTMC bounds")
+    p.add_argument(
+        "--policy",
+        default="model",
+        metavar="NAME",
+        help="whose evaluation to verify: model (default) or the policy given to "
+        "`ltlsafe evaluate --policy` (its files are in RUN/eval/NAME/)",
+    )
     p.set_defaults(handler=_handle)
     from ltlsafe.verify.mc_command import register_mc
 
@@ -85,6 +92,7 @@ def _handle(args: argparse.Namespace) -> int:
         properties=args.prop,
         deterministic=args.deterministic,
         intervals=not args.no_intervals,
+        policy=args.policy,
     )
     print(format_summary(result))
     return 0

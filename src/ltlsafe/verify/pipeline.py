@@ -18,7 +18,6 @@ parses its arguments and calls :func:`verify_run`.
 from __future__ import annotations
 
 import math
-import re
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -30,12 +29,21 @@ import numpy as np
 from ltlsafe.envs.profile import EnvProfile, find_profile, profile_names
 from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.rundir import RunDir
-from ltlsafe.verify import prism_files
 from ltlsafe.verify.backends import BACKENDS
+from ltlsafe.verify.export import PM_STATE_LIMIT, write_dtmc_files
+
+__all__ = [
+    "BACKEND_CHOICES",
+    "PM_STATE_LIMIT",
+    "ChainReport",
+    "VerifyReport",
+    "format_summary",
+    "resolve_backends",
+    "verify_run",
+    "write_dtmc_files",
+]
 
 BACKEND_CHOICES = (*BACKENDS, "all")
-#: Largest chain written as PRISM-language text (one command per state; see REFERENCE.md).
-PM_STATE_LIMIT = 20_000
 #: Largest trajectory DTMC given interval bounds (robust value iteration per property).
 INTERVAL_STATE_LIMIT = 500_000
 
@@ -175,6 +183,7 @@ def verify_run(
     intervals: bool = True,
     confidence: float = 0.95,
     write: bool = True,
+    policy: str = "model",
 ) -> VerifyReport:
     """Verify one run directory; write ``verify.json`` and ``dtmc/``; return the report.
 
@@ -190,6 +199,8 @@ def verify_run(
         intervals: compute interval-DTMC bounds (Storm robust value iteration).
         confidence: level of every interval.
         write: write the files (``False`` only computes).
+        policy: whose evaluation: ``model`` (the run's files) or the policy an evaluation
+            ran with (``eval/<policy>/``: its trajectories, verify.json and dtmc/).
 
     Raises:
         LtlsafeError: missing or malformed run files, an unknown abstraction or backend,
@@ -199,7 +210,7 @@ def verify_run(
     from ltlsafe.verify.monte_carlo import monte_carlo_estimates
 
     t_start = time.perf_counter()
-    facts = _read_run(RunDir(run_dir))
+    facts = _read_run(RunDir(run_dir, policy))
     read_seconds = time.perf_counter() - t_start
     names = resolve_backends(backends)
     props, mc_keys = _properties(facts, properties)
@@ -400,19 +411,22 @@ def _induced_chain(
             "--induced does not cover product_obs or shield runs (the policy then depends on "
             "the monitor state); verify those from trajectories"
         )
-    model = profile.make_model(dict(config.get("env_options") or {}))
-    policy_name = facts.metadata.get("policy")
+    options = dict(config.get("env_options") or {})
+    model = profile.make_model(options)
     if deterministic is None:
         deterministic = bool(facts.metadata.get("deterministic", False))
-    if policy_name == "random" or not run.model.is_file():
-        if policy_name != "random":
-            raise InducedError(f"run: {str(run.root)!r} has no model.zip for --induced")
+    if run.policy == "random":
         n = len(model.actions)
 
         def policy(obs: np.ndarray) -> np.ndarray:
             return np.full((obs.shape[0], n), 1.0 / n)
 
         deterministic = False
+    elif run.policy != "model":
+        policy = profile.make_policy(run.policy, options)  # scripted: its actions
+        deterministic = True
+    elif not run.model.is_file():
+        raise InducedError(f"run: {str(run.root)!r} has no model.zip for --induced")
     else:
         import torch
         from stable_baselines3 import PPO
@@ -453,42 +467,7 @@ def _results(
     return results
 
 
-# ---------------------------------------------------------------------- files and text
-def _shift_bounds(text: str, by: int) -> str:
-    return re.sub(r"([FU]\s*<=\s*)(\d+)", lambda m: f"{m.group(1)}{int(m.group(2)) + by}", text)
-
-
-def write_dtmc_files(dtmc: Any, stem: Path, props: Mapping[str, str]) -> dict[str, Any]:
-    """PRISM explicit + language files of ``dtmc`` at ``stem``; what was written.
-
-    A start state is added when the initial distribution is not uniform on its support
-    (PRISM's explicit import takes an ``init`` set, not a distribution); step bounds in the
-    exported properties then shift by one.
-    """
-    support = dtmc.initial_states
-    chain, shift = dtmc, 0
-    if not np.allclose(dtmc.initial[support], 1.0 / support.size, rtol=0, atol=1e-12):
-        chain, shift = dtmc.with_start_state(), 1
-    files = prism_files.write_prism_explicit(chain, stem)
-    out: dict[str, Any] = {
-        "tra": files.tra.name,
-        "lab": files.lab.name,
-        "srew": {k: v.name for k, v in files.srew.items()},
-        "start_state_added": bool(shift),
-    }
-    texts = [_shift_bounds(t, shift) for t in props.values()]
-    if chain.n_states <= PM_STATE_LIMIT:
-        pm = stem.with_suffix(".pm")
-        props_path = stem.parent / f"{stem.name}.props"
-        prism_files.write_prism_language(chain, pm, props_path, texts)
-        out["pm"] = pm.name
-        out["props"] = props_path.name
-    else:
-        out["pm"] = None
-        out["pm_skipped"] = f"more than {PM_STATE_LIMIT} states: PRISM-language text omitted"
-    return out
-
-
+# ---------------------------------------------------------------------- text
 def _fmt(v: Any) -> str:
     if v is None:
         return "-"

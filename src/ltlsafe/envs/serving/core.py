@@ -19,15 +19,19 @@ One step, for every copy at once (the order matters and is part of the definitio
    (closed, counted once in ``served``).
 5. ``all_served``: the whole quota has been issued and no request is open → terminated.
    Otherwise the step limit truncates at ``t == max_steps``.
-6. Reward = ``serve_bonus`` × served − ``energy_weight`` × battery_used −
-   ``collision_penalty`` × collision + ``shaping`` × progress, where progress is the
-   decrease, over the requests open before the step, of the distance from the nearest robot
-   to the edge of the seat's service range (a potential-based term over robot moves: it
-   telescopes while the set of open requests is fixed). With ``shaping_assign`` the
-   potential is instead the summed edge gaps of a greedy one-robot-per-request matching.
-7. New requests: each idle seat issues one with probability ``request_prob`` while the
+6. New requests: each idle seat issues one with probability ``request_prob`` while the
    quota is not exhausted (in seat order, so never more than the quota) and, when
    ``max_open`` is set, while fewer than ``max_open`` requests are open.
+7. Reward = ``serve_bonus`` × served − ``energy_weight`` × battery_used −
+   ``collision_penalty`` × collision: the task, and nothing else.
+
+Dense shaping is the learner's business, not the environment's: :meth:`ServingRobotsCore.
+potential` gives Φ of the whole state (positions and the open set) — by default −Σ over the
+open requests of the gap between the nearest robot and the seat's service range
+(``max(d − service_range, 0)``); 0 once nothing is open — and training adds
+``shaping × (γ·Φ(s′) − Φ(s))`` with the learner's own γ (:mod:`ltlsafe.train.shaping`),
+which is potential-based (Ng, Harada & Russell 1999) and so never changes which policy is
+best. Rewards reported for this environment are therefore always the task's.
 
 Randomness (only in the requests) is counter-based (:mod:`ltlsafe.envs.rng`): copy i's
 draws depend only on its seed, its episode counter and its step counter, so N copies
@@ -55,7 +59,14 @@ from ltlsafe.errors import ConfigError
 
 # The layout constants and the options live in ltlsafe.envs.serving.options; they stay
 # importable from here, where they were first defined.
-__all__ = ["DEFAULT_SEATS", "DEFAULT_STARTS", "ServingOptions", "ServingRobotsCore", "DIRECTIONS"]
+__all__ = [
+    "DEFAULT_SEATS",
+    "DEFAULT_STARTS",
+    "DIRECTIONS",
+    "ServingOptions",
+    "ServingRobotsCore",
+    "greedy_matching",
+]
 
 
 def _popcount(x: np.ndarray) -> np.ndarray:
@@ -69,6 +80,34 @@ def _popcount(x: np.ndarray) -> np.ndarray:
         count += y & 1
         y >>= 1
     return count
+
+
+def greedy_matching(dist: np.ndarray, open_: np.ndarray) -> np.ndarray:
+    """Greedy robot ↔ open-request pairs, the closest pair first: ``(M, R)`` seat or −1.
+
+    Repeatedly pair the closest (robot, open seat) pair and remove both, so each robot gets
+    at most one request and each request one robot (the scripted heuristic's assignment and
+    the ``"matching"`` potential).
+
+    Args:
+        dist: ``(M, R, S)`` robot-to-seat distances.
+        open_: ``(M, S)`` open requests.
+    """
+    m, r, s = dist.shape
+    cost = np.where(open_[:, None, :], dist, np.inf)
+    target = np.full((m, r), -1, dtype=np.int64)
+    rows = np.arange(m)
+    flat = cost.reshape(m, -1)  # a view: the removals below update it
+    for _ in range(min(r, s)):
+        k = flat.argmin(axis=1)
+        ok = np.isfinite(flat[rows, k])
+        if not ok.any():
+            break
+        robot, seat = np.divmod(k, s)
+        target[rows[ok], robot[ok]] = seat[ok]
+        cost[rows[ok], robot[ok], :] = np.inf
+        cost[rows[ok], :, seat[ok]] = np.inf
+    return target
 
 
 class ServingRobotsCore:
@@ -123,8 +162,6 @@ class ServingRobotsCore:
         self.seeds = np.asarray(rng.entropy_seed() + np.arange(n, dtype=np.uint64), dtype=np.uint64)
         self.episodes = np.zeros(n, dtype=np.uint64)
         self._keys = rng.episode_keys(self.seeds, self.episodes)
-        self._gap = np.zeros((n, s))  # distance from the nearest robot to each seat
-        self._pending = np.zeros(n)  # assigned shaping: summed range-edge gaps of the matching
         self._trail = np.zeros((n, max(o.trail_length, 1), r, 2))
         self._trail_count = np.zeros(n, dtype=np.int64)
         self._tick = 0
@@ -188,11 +225,6 @@ class ServingRobotsCore:
             rows = np.repeat(idx, k)
             self.active[rows, chosen.ravel()] = True
         self.issued[idx] = k
-        self._gap[idx] = self._seat_gap(self.pos[idx])
-        if o.shaping and o.shaping_assign:
-            self._pending[idx] = self._assigned_gap(
-                self._seat_dist(self.pos[idx]), self.active[idx]
-            )
         self._trail_count[idx] = 0
         self._record_trail(idx)
 
@@ -261,12 +293,20 @@ class ServingRobotsCore:
                 f"state 'issued' must be in [served_total + open requests, quota={o.quota}]"
             )
         self.issued[index] = issued
-        one = self.pos[index : index + 1]
-        self._gap[index] = self._seat_gap(one)[0]
-        if o.shaping and o.shaping_assign:
-            self._pending[index] = self._assigned_gap(
-                self._seat_dist(one), self.active[index : index + 1]
-            )[0]
+
+    def potential(self) -> np.ndarray:
+        """The shaping potential Φ of every copy's current state, ``(N,)`` float64 (≤ 0).
+
+        A function of the whole state (robot positions and the open requests): ``−Σ`` over
+        the open requests of the gap between the nearest robot (option ``potential=
+        "nearest"``) or the matched robot (``"matching"``) and the seat's service range.
+        Zero when nothing is open, so terminal states have Φ = 0.
+        """
+        if self.options.potential == "matching":
+            return -self._assigned_gap(self._seat_dist(self.pos), self.active)
+        edge = np.maximum(self._seat_gap(self.pos) - self.options.service_range, 0.0)
+        out: np.ndarray = -np.where(self.active, edge, 0.0).sum(axis=1)
+        return out
 
     # ------------------------------------------------------------------------- dynamics
     def _seat_gap(self, pos: np.ndarray) -> np.ndarray:
@@ -292,30 +332,13 @@ class ServingRobotsCore:
         return out
 
     def _assigned_gap(self, dist: np.ndarray, open_: np.ndarray) -> np.ndarray:
-        """Summed range-edge gaps of a greedy robot ↔ open-request matching, ``(M,)``.
-
-        Repeatedly pair the closest (robot, open seat) pair and remove both, so each robot
-        is credited with at most one request and each request with one robot. The nearest-
-        robot potential instead lets one robot "own" several requests, and the sum of its
-        distances to them is smallest *between* the seats, where PPO's robots then hover.
-        """
-        m = dist.shape[0]
-        gap = np.maximum(dist - self.options.service_range, 0.0)
-        gap[~np.broadcast_to(open_[:, None, :], gap.shape)] = np.inf
-        total = np.zeros(m)
-        rows = np.arange(m)
-        flat = gap.reshape(m, -1)
-        for _ in range(min(self.n_robots, self.n_seats)):
-            k = flat.argmin(axis=1)
-            v = flat[rows, k]
-            ok = np.isfinite(v)
-            if not ok.any():
-                break
-            total += np.where(ok, v, 0.0)
-            robot, seat = np.divmod(k, self.n_seats)
-            gap[rows, robot, :] = np.inf
-            gap[rows, :, seat] = np.inf
-        return total
+        """Summed range-edge gaps of the greedy robot ↔ open-request matching, ``(M,)``."""
+        seat = greedy_matching(dist, open_)
+        paired = seat >= 0
+        d = np.take_along_axis(dist, np.maximum(seat, 0)[..., None], axis=-1)[..., 0]
+        gap = np.maximum(d - self.options.service_range, 0.0)
+        out: np.ndarray = np.where(paired, gap, 0.0).sum(axis=1)
+        return out
 
     def _move(
         self, pos: np.ndarray, battery: np.ndarray, actions: np.ndarray
@@ -384,25 +407,10 @@ class ServingRobotsCore:
             battery_used += used[:, i]
         min_dist = self._pair_min(new)
         collision = min_dist < o.safety_distance
-        assign = bool(o.shaping and o.shaping_assign)
-        if assign:
-            dist = self._seat_dist(new)
-            gap = dist.min(axis=-2)
-        else:
-            gap = self._seat_gap(new)
+        gap = self._seat_gap(new)
         open_before = self.active
         served_mask = open_before & (gap <= o.service_range)
         served_n = served_mask.sum(axis=1)
-        if assign:
-            # Potential over the requests open before the step; served ones have gap 0.
-            pending = self._assigned_gap(dist, open_before)
-            progress = self._pending - pending
-        elif o.shaping:
-            rng_ = o.service_range
-            before = np.maximum(self._gap - rng_, 0.0)
-            after = np.maximum(gap - rng_, 0.0)
-            progress = np.where(open_before, before - after, 0.0).sum(axis=1)
-        self._gap = gap
         active = open_before & ~served_mask
         self.served_total += served_n
         all_served = (self.issued >= o.quota) & ~active.any(axis=1)
@@ -414,32 +422,7 @@ class ServingRobotsCore:
             - o.energy_weight * battery_used
             - o.collision_penalty * collision
         )
-        if o.shaping:
-            reward = reward + o.shaping * progress
-        # New requests for the next step: counter slots t*S + seat (t >= 1) never reuse the
-        # slots of the initial draw.
-        if o.request_prob > 0:
-            room = o.quota - self.issued
-            if o.max_open:
-                # At most max_open requests open at once: new ones only fill free slots.
-                room = np.minimum(room, o.max_open - active.sum(axis=1))
-            if room.any():
-                counters = (
-                    self.t[:, None].astype(np.uint64) * np.uint64(self.n_seats) + self._seat_slots
-                )
-                u = rng.uniforms(self._keys[:, None], counters)
-                cand = (~active) & (u < o.request_prob)
-                cand &= np.cumsum(cand, axis=1) <= room[:, None]
-                active |= cand
-                self.issued += cand.sum(axis=1)
-        self.active = active
-        if assign:
-            # Re-base the potential on the new open set (served removed, arrivals added);
-            # only the copies whose set changed need a new matching.
-            changed = np.flatnonzero((active != open_before).any(axis=1))
-            if changed.size:
-                pending[changed] = self._assigned_gap(dist[changed], active[changed])
-            self._pending = pending
+        self.active = self._issue_requests(active)
         self._record_trail(None)
         labels: dict[str, np.ndarray] = {
             "collision": collision,
@@ -451,6 +434,25 @@ class ServingRobotsCore:
         for i in range(self.n_robots):
             labels[f"battery_{i}"] = battery[:, i].copy()
         return self.observe(), reward, terminated, truncated, labels, {"battery_used": battery_used}
+
+    def _issue_requests(self, active: np.ndarray) -> np.ndarray:
+        """The open set after this step's new requests (step 6); updates ``issued``."""
+        o = self.options
+        if o.request_prob <= 0:
+            return active
+        room = o.quota - self.issued
+        if o.max_open:
+            # At most max_open requests open at once: new ones only fill free slots.
+            room = np.minimum(room, o.max_open - active.sum(axis=1))
+        if not room.any():
+            return active
+        # Counter slots t*S + seat (t >= 1) never reuse the slots of the initial draw.
+        counters = self.t[:, None].astype(np.uint64) * np.uint64(self.n_seats) + self._seat_slots
+        u = rng.uniforms(self._keys[:, None], counters)
+        cand = (~active) & (u < o.request_prob)
+        cand &= np.cumsum(cand, axis=1) <= room[:, None]
+        self.issued += cand.sum(axis=1)
+        return active | cand
 
     def predict_labels(self, actions: np.ndarray) -> dict[str, np.ndarray]:
         """The labels a step with ``actions`` would produce, without changing the state.

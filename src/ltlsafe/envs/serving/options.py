@@ -22,7 +22,10 @@ from ltlsafe.envs.options import (
 )
 from ltlsafe.errors import ConfigError
 
-__all__ = ["DEFAULT_SEATS", "DEFAULT_STARTS", "DIRECTIONS", "ServingOptions"]
+__all__ = ["DEFAULT_SEATS", "DEFAULT_STARTS", "DIRECTIONS", "POTENTIALS", "ServingOptions"]
+
+#: The shaping potentials :class:`ServingOptions` knows.
+POTENTIALS = ("nearest", "matching")
 
 #: Robot start points: spread over the floor so each robot covers one region.
 DEFAULT_STARTS: tuple[tuple[float, float], ...] = ((2.0, 2.0), (8.0, 2.0), (5.0, 8.0))
@@ -87,17 +90,14 @@ class ServingOptions(EnvOptions):
         serve_bonus: reward per served request (1.0).
         energy_weight: reward cost per unit of battery used, summed over robots (1.0).
         collision_penalty: reward cost of a step with a collision (0.5).
-        shaping: weight of the dense progress term (0.5; 0 turns it off). On by default
-            because sparse serve bonuses alone are hard to learn from within 80k steps
-            (PPO, 80k steps: 5.9 requests served per episode with 0.1, 7.2 with 0.5;
-            a random policy serves 5.0).
-        shaping_assign: use the matching potential instead of the nearest-robot one: robots
-            and open requests are paired greedily (closest pair first, each robot and request
-            used once) and the potential is the sum of the paired gaps (False). The nearest-
-            robot potential lets one robot "own" several requests, whose summed distance is
-            smallest between them; the matching commits each robot to one request. It helped
-            PPO with the training defaults slightly and not with the tuned settings
-            (docs/envs.md), so it is an option.
+        potential: the potential Φ that :meth:`ServingRobotsCore.potential` reports, for
+            potential-based shaping during training (``ltlsafe train`` adds
+            ``shaping × (γ·Φ(s′) − Φ(s))`` with PPO's γ; the environment's reward has no
+            shaping term). ``"nearest"`` (default): −Σ over the open requests of the gap
+            between the nearest robot and the seat's service range. ``"matching"``: −Σ of the
+            gaps of a greedy one-robot-per-request matching (closest pair first): the
+            nearest-robot potential lets one robot "own" several requests, whose summed
+            distance is smallest between them, the matching commits each robot to one.
         trail_length: robot positions remembered for drawing trails (8; 0 = none).
     """
 
@@ -117,8 +117,7 @@ class ServingOptions(EnvOptions):
     serve_bonus: float = 1.0
     energy_weight: float = 1.0
     collision_penalty: float = 0.5
-    shaping: float = 0.5
-    shaping_assign: bool = False
+    potential: str = "nearest"
     trail_length: int = 8
 
     def validate(self) -> None:
@@ -136,16 +135,15 @@ class ServingOptions(EnvOptions):
                 f"option 'initial_requests' ({self.initial_requests}) must be <= "
                 f"'max_open' ({self.max_open}) when max_open is set"
             )
-        if not isinstance(self.shaping_assign, (bool, np.bool_)):
+        if self.potential not in POTENTIALS:
             raise ConfigError(
-                f"option 'shaping_assign' must be true or false, got {self.shaping_assign!r}"
+                f"option 'potential' must be one of {', '.join(POTENTIALS)}, got {self.potential!r}"
             )
         check_int_range(self, "max_steps", 1)
         check_positive(self, "battery_capacity")
         check_non_negative(self, "battery_drain")
         check_non_negative(self, "energy_weight")
         check_non_negative(self, "collision_penalty")
-        check_non_negative(self, "shaping")
         check_int_range(self, "trail_length", 0, 10_000)
         for name in ("robot_starts", "seats"):
             arr = _points(getattr(self, name), name)

@@ -12,6 +12,9 @@ SERVING = EnvProfile(
     # The paper gives no number; 1.0 per collision step is of the order of one served
     # request, so a constrained run pays for a collision without drowning the task reward.
     penalty_coef=1.0,
+    # Sparse serve bonuses alone are hard to learn from in 80k steps: the learner also gets
+    # 0.5·(γΦ(s′) − Φ(s)) with the core's potential (train.shaping; rewards stay the task's).
+    shaping=0.5,
     safety_labels=("collision",),
     rewards={"collisions": "label:collision", "battery": "battery_used"},
     properties=(
@@ -27,4 +30,6 @@ SERVING = EnvProfile(
         "served_per_episode": "label:served",
         "battery": "battery_used",
     },
+    reference_policies={"heuristic": "ltlsafe.envs.serving.heuristic:HeuristicPolicy"},
+    steps_lower_bound="ltlsafe.envs.serving.heuristic:arrival_lower_bound",
 )
