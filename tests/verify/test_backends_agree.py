@@ -1,89 +1,26 @@
 """Storm and the built-in checker agree on random DTMCs, for every property form.
 
 Also: the PRISM-language export parses in stormpy and gives the same values; infinite
-expected rewards are reported as inf by both; the prism backend's command line and result
-parser, run against a fake ``prism`` script (PRISM itself is not installed here, so this
-tests our side of the interface, not PRISM's numerics).
+expected rewards are reported as inf by both. The prism backend (real PRISM and a fake one)
+is tested in ``test_prism_backend.py``.
 """
 
 from __future__ import annotations
 
 import math
 import os
-import stat
 import tempfile
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from chains import PROPERTIES, agree, random_dtmcs
 from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
-from ltlsafe.verify import DTMC, available_backends, check, prism_files
-from ltlsafe.verify.backends import prism as prism_backend
+from ltlsafe.verify import DTMC, check, prism_files
 from ltlsafe.verify.backends import storm as storm_backend
-from ltlsafe.verify.backends.prism import PrismError, PrismNotAvailable, parse_results
 
 stormpy = pytest.importorskip("stormpy")
-
-PROPERTIES = [
-    'P=? [F "done"]',
-    'P=? [F "a"]',
-    'P=? [G !"b"]',
-    'P=? [G "a" | "done"]',
-    'P=? ["a" U "done"]',
-    'P=? [!"b" U "done" | "a"]',
-    'P=? [F<=0 "done"]',
-    'P=? [F<=4 "done"]',
-    'P=? [G<=3 "a"]',
-    'P=? ["a" U<=5 "b"]',
-    'P=? [X "b"]',
-    'R{"steps"}=? [F "done"]',
-    'R{"r"}=? [F "done" | "a"]',
-    'R{"r"}=? [F "b"]',
-    'R{"r"}=? [C<=0]',
-    'R{"r"}=? [C<=6]',
-    'R{"steps"}=? [C<=3]',
-]
-
-
-def agree(a: float, b: float, rel: float = 1e-6) -> bool:
-    if math.isinf(a) or math.isinf(b):
-        return a == b
-    # Both solvers stop at ~1e-10 (Storm: relative; builtin: residual), so values near 0
-    # (a probability of 2.5e-6 was seen) need an absolute floor of that size.
-    return abs(a - b) <= rel * max(abs(a), abs(b)) + 1e-10
-
-
-@st.composite
-def random_dtmcs(draw) -> DTMC:
-    """Random sparse chains: a few absorbing targets, random labels and rewards."""
-    n = draw(st.integers(2, 25))
-    seed = draw(st.integers(0, 2**32 - 1))
-    rng = np.random.default_rng(seed)
-    n_absorbing = draw(st.integers(1, max(1, n // 4)))
-    density = draw(st.floats(0.05, 0.5))
-    matrix = rng.random((n, n)) * (rng.random((n, n)) < density)
-    absorbing = rng.choice(n, size=n_absorbing, replace=False)
-    matrix[absorbing] = 0.0
-    matrix[absorbing, absorbing] = 1.0
-    empty = matrix.sum(axis=1) == 0
-    matrix[empty, rng.integers(0, n, size=int(empty.sum()))] = 1.0
-    matrix /= matrix.sum(axis=1, keepdims=True)
-    done = np.zeros(n, bool)
-    done[absorbing[: max(1, n_absorbing - draw(st.integers(0, 1)))]] = True
-    initial = np.zeros(n)
-    k = draw(st.integers(1, min(3, n)))
-    initial[rng.choice(n, size=k, replace=False)] = rng.random(k) + 0.1
-    initial /= initial.sum()
-    steps = np.where(done, 0.0, 1.0)
-    r = rng.random(n) * (rng.random(n) < 0.7) * 10
-    return DTMC(
-        sp.csr_array(matrix),
-        initial,
-        {"done": done, "a": rng.random(n) < 0.4, "b": rng.random(n) < 0.3},
-        {"steps": steps, "r": r},
-    )
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -182,119 +119,6 @@ def test_prism_language_export_parses_in_stormpy_with_same_values(dtmc):
         from_text = [float(result.get_value(s)) for s in init]
         from_text_value = math.inf if math.isinf(max(from_text)) else sum(from_text) / len(init)
         assert agree(from_text_value, check(d, [prop], "storm")[0]), prop
-
-
-# ---------------------------------------------------------------------- prism (fake)
-FAKE_PRISM = """#!/bin/sh
-# A stand-in for PRISM: records its arguments and prints canned results.
-echo "$@" > "{log}"
-cat <<'OUT'
-PRISM
-=====
-Model checking: P=? [ F "done" ]
-Result: 0.25 (exact floating point)
-
-Model checking: R{{1}}=? [ F "done" ]
-Result: Infinity
-
-Model checking: filter(avg, ...)
-Result: 1.5E-7
-OUT
-"""
-
-
-@pytest.fixture
-def fake_prism(tmp_path, monkeypatch):
-    log = tmp_path / "args.txt"
-    exe = tmp_path / "bin" / "prism"
-    exe.parent.mkdir()
-    exe.write_text(FAKE_PRISM.format(log=log))
-    exe.chmod(exe.stat().st_mode | stat.S_IEXEC)
-    monkeypatch.delenv("LTLSAFE_PRISM", raising=False)
-    monkeypatch.setenv("PATH", f"{exe.parent}{os.pathsep}{os.environ['PATH']}")
-    return log
-
-
-def test_prism_backend_runs_prism_and_parses_results(fake_prism):
-    m = np.array([[0.5, 0.5], [0, 1]])
-    d = DTMC(m, [1, 0], {"done": [0, 1]}, {"steps": [1, 0]})
-    assert "prism" in available_backends()
-    values = check(d, ['P=? [F "done"]', 'R=? [F "done"]', 'P=? [G !"done"]'], "prism")
-    assert values == [0.25, math.inf, 1.5e-7]  # the canned numbers, not PRISM's maths
-    args = fake_prism.read_text().split()
-    assert args[0] == "-importtrans" and args[1].endswith("model.tra")
-    assert "-importlabels" in args and "-importstaterewards" in args and "-dtmc" in args
-    assert args[-4:] == ["-ex", "-gs", "-epsilon", "1e-10"]
-    assert args[args.index("-dtmc") + 1].endswith("model.props")
-
-
-def test_prism_property_text_uses_reward_index_and_init_filter():
-    from ltlsafe.verify.backends.prism import prism_property
-    from ltlsafe.verify.properties import resolve
-
-    prop = resolve('R{"battery"}=? [C<=5]', [], ["steps", "battery"])
-    assert prism_property(prop, {"steps": 1, "battery": 2}, False) == "R{2}=? [ C<=5 ]"
-    p = resolve('P=? [F "done"]', ["done"], [])
-    assert prism_property(p, {}, True) == 'filter(avg, P=? [ F "done" ], "init")'
-
-
-def test_prism_result_parser_errors():
-    with pytest.raises(PrismError, match="expected 2"):
-        parse_results("Result: 0.5\n", 2)
-    with pytest.raises(PrismError, match="Syntax error"):
-        parse_results("Error: Syntax error (line 1).\n", 1)
-    assert parse_results("Result: 1/3 (exact)\nResult: 2\n", 2) == [pytest.approx(1 / 3), 2.0]
-
-
-def test_prism_absent_is_a_clean_error(tmp_path, monkeypatch):
-    monkeypatch.delenv("LTLSAFE_PRISM", raising=False)
-    monkeypatch.setenv("PATH", str(tmp_path))
-    assert not prism_backend.is_available()
-    d = DTMC(np.eye(1), [1.0])
-    with pytest.raises(PrismNotAvailable, match="PRISM is not installed \\(no `prism` on PATH\\)"):
-        check(d, ["P=? [F true]"], "prism")
-
-
-@settings(max_examples=30, deadline=None)
-@given(random_dtmcs())
-def test_start_state_rewrite_keeps_every_value(dtmc):
-    # The prism backend's route for a non-uniform initial distribution, checked with the
-    # builtin solver: chain + start state + rewritten properties == original values.
-    from ltlsafe.verify.backends.prism import START_LABEL
-    from ltlsafe.verify.check import resolve_all
-    from ltlsafe.verify.properties import from_start_state
-
-    props = [p for p in PROPERTIES if "X" not in p]
-    shifted = dtmc.with_start_state()
-    shifted.labels[START_LABEL] = np.arange(shifted.n_states) == 0
-    rewritten = [from_start_state(p, START_LABEL) for p in resolve_all(dtmc, props)]
-    for prop, a, b in zip(
-        props, check(dtmc, props, "builtin"), check(shifted, rewritten, "builtin")
-    ):
-        assert agree(a, b, 1e-9), prop
-
-
-def test_prism_backend_non_uniform_initial_uses_a_start_state(fake_prism, monkeypatch):
-    captured = {}
-    real_run = prism_backend.subprocess.run
-
-    def spy(cmd, **kwargs):
-        props = cmd[cmd.index("-dtmc") + 1]
-        with open(props) as f:
-            captured["props"] = f.read()
-        with open(cmd[cmd.index("-importlabels") + 1]) as f:
-            captured["lab"] = f.read()
-        return real_run(cmd, **kwargs)
-
-    monkeypatch.setattr(prism_backend.subprocess, "run", spy)
-    m = np.array([[0.5, 0.5, 0], [0, 0, 1], [0, 0, 1]])
-    d = DTMC(m, [0.3, 0.7, 0], {"done": [0, 0, 1]}, {"steps": [1, 1, 0]})
-    check(d, ['P=? [F "done"]', 'R=? [F "done"]', 'P=? [G<=2 !"done"]'], "prism")
-    lines = captured["props"].splitlines()
-    assert lines[0] == 'P=? [ (true | "ltlsafe_start") U ("done" & !"ltlsafe_start") ]'
-    assert lines[1] == 'R{1}=? [ F ("done" & !"ltlsafe_start") ]'
-    assert lines[2] == 'P=? [ G<=3 (!"done" | "ltlsafe_start") ]'
-    assert captured["lab"].splitlines()[:2] == ['0="init" 1="done" 2="ltlsafe_start"', "0: 0 2"]
 
 
 def _paths_chain(n_paths: int, length: int, loop_back: bool) -> DTMC:

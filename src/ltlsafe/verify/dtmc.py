@@ -27,6 +27,19 @@ ROW_SUM_TOLERANCE = 1e-9
 RESERVED_LABELS = ("init", "deadlock")
 """PRISM defines these itself; a DTMC's own labels may not use them."""
 
+#: PRISM's reserved words (the token list of PRISM 4.10's parser). PRISM refuses them as
+#: label and reward names even when quoted (``label "F"`` is a syntax error), in its
+#: explicit ``.lab`` files and in the PRISM language, so a DTMC refuses them too.
+_KEYWORD_TEXT = (
+    "A bool clock const ctmc C double dtmc E endinit endinvariant endmodule "
+    "endobservables endrewards endsystem false formula filter func F global G init "
+    "invariant I int label maxmax maxmin max mdp minmax minmin min module X "
+    "nondeterministic observable observables Pmaxmax Pmaxmin Pmax Pminmax Pminmin Pmin P "
+    "pomdp popta probabilistic prob pta rate rewards Rmaxmax Rmaxmin Rmax Rminmax Rminmin "
+    "Rmin R S stochastic system true U W"
+)
+PRISM_KEYWORDS = frozenset(_KEYWORD_TEXT.split())
+
 _NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
@@ -44,6 +57,11 @@ def _check_name(kind: str, name: str) -> None:
         raise DTMCError(
             f"label name {name!r} is reserved by PRISM ({', '.join(RESERVED_LABELS)}); "
             "the initial states are given by `initial`"
+        )
+    if name in PRISM_KEYWORDS:
+        raise DTMCError(
+            f"{kind} name {name!r} is a PRISM keyword, which PRISM refuses as a name even "
+            f"quoted; rename it (e.g. {kind}_{name})"
         )
 
 

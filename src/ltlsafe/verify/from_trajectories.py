@@ -51,7 +51,7 @@ from ltlsafe.rundir.trajectories import (
     validate_trajectories,
 )
 from ltlsafe.verify.abstraction import Abstraction, AbstractKeys, KeyFunction, parse_abstraction
-from ltlsafe.verify.dtmc import DTMC
+from ltlsafe.verify.dtmc import DTMC, PRISM_KEYWORDS
 
 LABEL_RULES = ("any", "majority", "all")
 
@@ -105,12 +105,26 @@ class TrajectoryDTMC:
 
 
 def prism_label_name(name: str) -> str:
-    """A PRISM identifier for a recorded label name (``init``/``deadlock`` get a prefix)."""
+    """A PRISM identifier for a recorded label name.
+
+    Invalid characters become ``_``; ``init``, ``deadlock`` and PRISM's keywords (``F``,
+    ``max``, …, which PRISM refuses as names even quoted) get the prefix ``label_``.
+    """
     out = re.sub(r"[^A-Za-z0-9_]", "_", name)
     if not out or not (out[0].isalpha() or out[0] == "_"):
         out = "_" + out
-    if out in ("init", "deadlock"):
+    if out in ("init", "deadlock") or out in PRISM_KEYWORDS:
         out = "label_" + out
+    return out
+
+
+def renamed_labels(df: pd.DataFrame, groups: TrajectoryColumns) -> dict[str, str]:
+    """Recorded Boolean label → its DTMC name, for the labels whose name had to change."""
+    out = {}
+    for column in groups.labels:
+        name = column[len("label:") :]
+        if df[column].dtype.kind == "b" and prism_label_name(name) != name:
+            out[name] = prism_label_name(name)
     return out
 
 
@@ -225,8 +239,35 @@ def build_dtmc_from_trajectories(
         "steps": len(df),
         "label_rule": label_rule,
         "build_seconds": seconds,
+        **degeneracy(visits[:k], len(df)),
     }
+    renamed = renamed_labels(df, groups)
+    if renamed:
+        info["renamed_labels"] = renamed
     return TrajectoryDTMC(dtmc, keys, abst, len(starts), len(df), visits, seconds, info)
+
+
+#: Above this fraction of states visited once, a chain restates its sample (the report says so).
+RESTATES_SAMPLE_FRACTION = 0.5
+
+
+def degeneracy(visits: np.ndarray, steps: int) -> dict[str, Any]:
+    """How far a trajectory chain generalises: ``recorded_steps``, ``visited_once`` (states
+    seen on one recorded step only), ``visited_once_fraction`` of the abstract states, and
+    ``restates_sample`` (that fraction is over :data:`RESTATES_SAMPLE_FRACTION`).
+
+    A chain whose states are mostly seen once has, from most states, one recorded successor:
+    its model-checked values are the sample's own averages, whatever the policy would do on
+    fresh episodes (the paper's mapping on continuous observations does this).
+    """
+    once = int(np.count_nonzero(visits == 1))
+    fraction = once / len(visits) if len(visits) else 0.0
+    return {
+        "recorded_steps": int(steps),
+        "visited_once": once,
+        "visited_once_fraction": fraction,
+        "restates_sample": bool(fraction > RESTATES_SAMPLE_FRACTION),
+    }
 
 
 def _transitions(

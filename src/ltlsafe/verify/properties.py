@@ -2,7 +2,8 @@
 
 Supported (PRISM syntax, whitespace free):
 
-* ``P=? [ F φ ]``, ``P=? [ G φ ]``, ``P=? [ φ U ψ ]``, ``P=? [ X φ ]``, and the
+* ``P=? [ F φ ]``, ``P=? [ G φ ]``, ``P=? [ φ U ψ ]``, ``P=? [ X φ ]`` (also nested,
+  ``P=? [ X X φ ]``: PRISM's LTL form, which the start-state rewriting needs), and the
   step-bounded ``F<=k``, ``G<=k``, ``U<=k``;
 * ``R{"name"}=? [ F φ ]`` (expected reward accumulated until φ; infinite unless φ is
   reached with probability 1) and ``R{"name"}=? [ C<=k ]`` (cumulated over k steps);
@@ -95,17 +96,23 @@ StateFormula = Label | Const | Not | BinOp
 
 @dataclass(frozen=True)
 class ProbQuery:
-    """``P=? [ path ]``; ``op`` is ``F``, ``G``, ``U`` or ``X``; ``left`` only for ``U``."""
+    """``P=? [ path ]``; ``op`` is ``F``, ``G``, ``U`` or ``X``; ``left`` only for ``U``.
+
+    ``nexts`` (``X`` only) is the number of nested next operators: ``X X φ`` has 2.
+    """
 
     op: str
     right: StateFormula
     left: StateFormula | None = None
     bound: int | None = None
+    nexts: int = 1
 
     def __str__(self) -> str:
         b = "" if self.bound is None else f"<={self.bound}"
         if self.op == "U":
             return f"P=? [ {self.left} U{b} {self.right} ]"
+        if self.op == "X":
+            return f"P=? [ {'X ' * self.nexts}{self.right} ]"
         return f"P=? [ {self.op}{b} {self.right} ]"
 
 
@@ -139,7 +146,7 @@ _TOKEN = re.compile(
 )
 
 _SUPPORTED = (
-    "supported: P=? [F φ], P=? [G φ], P=? [φ U ψ], P=? [X φ], bounds <=k on F/G/U, "
+    "supported: P=? [F φ], P=? [G φ], P=? [φ U ψ], P=? [X φ] (and X X φ), bounds <=k on F/G/U, "
     'R{"name"}=? [F φ], R{"name"}=? [C<=k]; state formulas over "labels" with ! & | => '
     "( ) true false"
 )
@@ -242,9 +249,14 @@ class _Parser:
         self.query_op()
         self.expect("[")
         tok = self.tok
-        if tok.kind == "name" and tok.text in ("F", "G", "X"):
+        if tok.kind == "name" and tok.text == "X":
+            nexts = 0
+            while self.accept("X"):
+                nexts += 1
+            prop = ProbQuery("X", self.state_formula(), nexts=nexts)
+        elif tok.kind == "name" and tok.text in ("F", "G"):
             self.i += 1
-            bound = None if tok.text == "X" else self.bound()
+            bound = self.bound()
             prop = ProbQuery(tok.text, self.state_formula(), bound=bound)
         elif tok.kind == "name" and tok.text in ("W", "R", "I", "C"):
             raise self.fail(f"path operator {tok.text!r} is not supported; {_SUPPORTED}")
@@ -410,35 +422,3 @@ def evaluate_state_formula(
     if formula.op == "|":
         return left | right
     return ~left | right
-
-
-def from_start_state(prop: Property, start: str) -> Property:
-    """Rewrite a resolved property for a chain given a fresh start state labelled ``start``.
-
-    :meth:`DTMC.with_start_state` turns an initial distribution into one initial state
-    (what PRISM's files can express). Evaluated in that state, the rewritten property has
-    exactly the value of ``prop`` under the distribution: the start state satisfies the
-    left side of every until and never its target, bounds grow by the one extra step, and
-    its rewards are zero.
-
-    Raises:
-        PropertyError: for ``X`` (it would need ``X X``, outside the subset).
-    """
-    s = Label(start)
-    if isinstance(prop, RewardQuery):
-        if prop.op == "C":
-            return replace(prop, bound=(prop.bound or 0) + 1)
-        assert prop.target is not None  # internal: F always has a target
-        return replace(prop, target=BinOp("&", prop.target, Not(s)))
-    bound = None if prop.bound is None else prop.bound + 1
-    if prop.op == "X":
-        raise PropertyError(
-            "X needs a single initial state here (the initial distribution is not uniform)",
-            str(prop),
-            6,
-        )
-    if prop.op == "G":
-        return ProbQuery("G", BinOp("|", prop.right, s), bound=bound)
-    left = prop.left if prop.op == "U" else Const(True)
-    assert left is not None  # internal: U always has a left side
-    return ProbQuery("U", BinOp("&", prop.right, Not(s)), left=BinOp("|", left, s), bound=bound)

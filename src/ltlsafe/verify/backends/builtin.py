@@ -96,7 +96,10 @@ class _Checker:
     def probability(self, prop: ProbQuery) -> np.ndarray:
         n = self.dtmc.n_states
         if prop.op == "X":
-            return self.matrix @ self.mask(prop.right).astype(np.float64)
+            values = self.mask(prop.right).astype(np.float64)
+            for _ in range(prop.nexts):
+                values = self.matrix @ values
+            return values
         if prop.op == "G":
             # G φ = ¬F ¬φ: 1 − P[true U ¬φ], same bound
             dual = ProbQuery("F", Not(prop.right), bound=prop.bound)

@@ -1,21 +1,26 @@
 """PRISM as an external program: write explicit files, run ``prism``, parse ``Result:`` lines.
 
-The chain goes to PRISM as explicit ``.tra``/``.lab``/``.srew`` files (imported in 0.8 s at
-10^5 states, REFERENCE.md), never as PRISM-language text. PRISM runs with its explicit
-engine, Gauss–Seidel and ``-epsilon 1e-10``: its default stopping rule (1e-6 between
-iterations) leaves ~1e-4 true relative error, too much to compare backends.
+The chain goes to PRISM as explicit ``.tra``/``.lab``/``.srew`` files (PRISM's ``-ex``:
+0.4 s build at 8,492 states), never as PRISM-language text (PRISM's default engine takes
+minutes to build a ``.pm`` of a few thousand states; ../shared/tools/README.md).
 
-Reward structures are imported in a fixed order and referred to by index (``R{1}``), so
-the ``.srew`` files are written without name headers, which older PRISM versions would not
-read. Not verified against a real PRISM here: that PRISM accepts ``-importstaterewards``
-more than once is taken from its manual. Several initial
-states are averaged with ``filter(avg, ·, "init")``, matching the uniform initial
-distribution the ``.lab`` file stands for; any other initial distribution gets a start
-state and rewritten properties (:func:`ltlsafe.verify.properties.from_start_state`).
+Solver settings (:data:`SETTINGS`, recorded in ``verify.json``): explicit engine,
+Gauss–Seidel, **absolute** stopping criterion ``-epsilon 1e-10`` and ``-maxiters`` of
+:data:`MAXITERS`. PRISM's defaults (relative 1e-6, 10,000 iterations) fail on slow-mixing
+chains ("did not converge within 10000 iterations" on a 101-state reflecting walk), and even
+``-epsilon 1e-10`` *relative* stops early there (true relative error 4e-7 to 3.6e-6);
+``-absolute`` reached 4e-11 against Storm and the builtin solver.
 
-PRISM is not installed on the development machines; the tests run this module against a
-fake ``prism`` script that checks the command line and prints canned results, which tests
-the file writing, the command and the parser — not PRISM's numerics.
+Reward structures are imported in a fixed order and referred to by index (``R{1}``).
+Several equally likely initial states are averaged with ``filter(avg, ·, "init")``; any
+other initial distribution gets a start state and rewritten properties
+(:mod:`ltlsafe.verify.start_state`), which keeps ``"init"``, every step bound and ``X``
+(as PRISM's LTL form ``X X φ``) exact.
+
+Where PRISM is: ``$LTLSAFE_PRISM`` (the ``prism`` launcher, or the unpacked ``prism-dist``
+folder), else ``prism`` on PATH. The tests run this module against the real PRISM when one
+is found (``.ci/run`` unpacks ../shared/tools/prism-dist.tar.gz) and against a fake
+``prism`` script for the command line and the parser's edge cases.
 """
 
 from __future__ import annotations
@@ -27,19 +32,32 @@ import subprocess
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
-
-import numpy as np
+from typing import Any
 
 from ltlsafe.errors import LtlsafeError
 from ltlsafe.verify.dtmc import DTMC
 from ltlsafe.verify.prism_files import write_prism_explicit
-from ltlsafe.verify.properties import Property, RewardQuery, from_start_state
-
-START_LABEL = "ltlsafe_start"
-"""Label of the start state added for a non-uniform initial distribution."""
+from ltlsafe.verify.properties import Property, RewardQuery
+from ltlsafe.verify.start_state import needs_start_state, with_start_state
 
 EPSILON = "1e-10"
-"""PRISM's convergence threshold (``-epsilon``)."""
+"""PRISM's convergence threshold (``-epsilon``), absolute (``-absolute``)."""
+
+MAXITERS = 10_000_000
+"""PRISM's iteration limit (``-maxiters``); its default, 10,000, fails on slow chains."""
+
+FLAGS = ("-ex", "-gs", "-absolute", "-epsilon", EPSILON, "-maxiters", str(MAXITERS))
+"""The solver flags of every PRISM run."""
+
+SETTINGS: dict[str, Any] = {
+    "engine": "explicit (-ex)",
+    "method": "Gauss-Seidel (-gs)",
+    "criterion": "absolute (-absolute)",
+    "epsilon": float(EPSILON),
+    "maxiters": MAXITERS,
+    "flags": " ".join(FLAGS),
+}
+"""What ``verify.json`` records about this backend's precision."""
 
 TIMEOUT_SECONDS = 3600
 """Give up on one PRISM run after this long."""
@@ -54,10 +72,18 @@ class PrismError(LtlsafeError, RuntimeError):
 
 
 def prism_executable() -> str | None:
-    """Path of the ``prism`` on PATH (``$LTLSAFE_PRISM`` overrides), or None."""
+    """The ``prism`` launcher to run, or None.
+
+    ``$LTLSAFE_PRISM`` wins when set: the launcher itself, or a folder holding
+    ``bin/prism`` (the unpacked ``prism-dist``); a setting that names nothing runnable
+    means no PRISM (rather than silently another one on PATH). Else ``prism`` on PATH.
+    """
     override = os.environ.get("LTLSAFE_PRISM")
     if override:
-        return override if Path(override).exists() else None
+        path = Path(override)
+        if path.is_dir():
+            path = path / "bin" / "prism"
+        return str(path) if path.is_file() and os.access(path, os.X_OK) else None
     return shutil.which("prism")
 
 
@@ -78,11 +104,11 @@ def prism_property(prop: Property, reward_index: dict[str, int], several_initial
 
 
 def command(executable: str, tra: Path, lab: Path, srew: Sequence[Path], props: Path) -> list[str]:
-    """The PRISM command line: explicit import, explicit engine, tight precision."""
+    """The PRISM command line: explicit import, explicit engine, :data:`FLAGS`."""
     cmd = [executable, "-importtrans", str(tra), "-importlabels", str(lab)]
     for path in srew:
         cmd += ["-importstaterewards", str(path)]
-    cmd += ["-dtmc", str(props), "-ex", "-gs", "-epsilon", EPSILON]
+    cmd += ["-dtmc", str(props), *FLAGS]
     return cmd
 
 
@@ -125,23 +151,19 @@ def check(dtmc: DTMC, properties: Sequence[Property]) -> list[float]:
     """Write the explicit files to a temporary folder, run PRISM once, parse the results.
 
     Raises:
-        PrismNotAvailable: no ``prism`` on PATH.
-        PrismError: PRISM failed.
+        PrismNotAvailable: no PRISM found (:func:`prism_executable`).
+        PrismError: PRISM failed (its first ``Error:`` line is the message).
     """
     executable = prism_executable()
     if executable is None:
         raise PrismNotAvailable(
-            "PRISM is not installed (no `prism` on PATH); use --backend storm or builtin"
+            "PRISM is not installed (no `prism` on PATH, and $LTLSAFE_PRISM names no PRISM "
+            "launcher or prism-dist folder); use --backend storm or builtin"
         )
-    support = dtmc.initial[dtmc.initial_states]
-    if not np.allclose(support, support[0], rtol=0, atol=1e-12):
+    if needs_start_state(dtmc):
         # The .lab file holds a set of initial states: add a start state that moves with
         # the initial probabilities, and rewrite the properties so their values stay exact.
-        if START_LABEL in dtmc.labels:
-            raise PrismError(f"label {START_LABEL!r} is reserved by the prism backend")
-        properties = [from_start_state(p, START_LABEL) for p in properties]
-        dtmc = dtmc.with_start_state()
-        dtmc.labels[START_LABEL] = np.arange(dtmc.n_states) == 0
+        dtmc, properties = with_start_state(dtmc, properties)
     several = dtmc.initial_states.size > 1
     with tempfile.TemporaryDirectory(prefix="ltlsafe-prism-") as tmp:
         files = write_prism_explicit(dtmc, Path(tmp) / "model", headers=False)
