@@ -138,3 +138,20 @@ def test_wide_mixed_width_keys_match_a_dict_numbering():
     np.testing.assert_array_equal(codes, _dict_codes(rows))
     np.testing.assert_array_equal(codes[first], np.arange(len(first)))
     assert np.all(np.diff(first) > 0)
+
+
+def test_composite_keeps_every_part_and_dims_take_ranges():
+    df = synthetic_random_walk(30, length=4, obs_noise=True, seed=3)
+    combined = parse_abstraction("grid:2@0:obs+labels:collision")
+    assert combined.kind == "composite" and [p.kind for p in combined.parts] == ["grid", "labels"]
+    keys = combined.keys(df).codes
+    grid = parse_abstraction("grid:2@0:obs").keys(df).codes
+    labels = parse_abstraction("labels:collision").keys(df).codes
+    # The composite key is the pair (grid key, labels key): same pair <=> same state.
+    pairs = list(zip(grid.tolist(), labels.tolist()))
+    np.testing.assert_array_equal(keys, _dict_codes(pairs))
+    assert len(set(pairs)) > max(len(set(grid)), len(set(labels)))
+    assert parse_abstraction("grid:1@0-1,1").dims == (0, 1)
+    for bad in ("grid:1@3-1", "grid:1@a-b", "grid:1@0+nope"):
+        with pytest.raises(ConfigError):
+            parse_abstraction(bad)

@@ -221,3 +221,10 @@ def test_trusted_constructor_still_checks_shapes_and_names():
         DTMC._from_trusted_parts(m, np.array([1.0, 0.0]), {"x": np.zeros(3, bool)}, {})
     with pytest.raises(DTMCError, match="reserved"):
         DTMC._from_trusted_parts(m, np.array([1.0, 0.0]), {"init": np.zeros(2, bool)}, {})
+
+
+def test_prism_keywords_are_refused_as_names():
+    # PRISM refuses its keywords as label and reward names even quoted (issue 12, defect 7).
+    for labels, rewards, word in [({"F": [True]}, {}, "'F'"), ({}, {"max": [1.0]}, "'max'")]:
+        with pytest.raises(DTMCError, match=f"{word} is a PRISM keyword"):
+            DTMC(np.eye(1), [1.0], labels, rewards)

@@ -176,3 +176,65 @@ def test_infinite_expected_reward_is_inf_in_prism_too():
     d = DTMC(m, [1, 0, 0], {"done": [0, 1, 0]}, {"steps": [1, 0, 1]})
     values = check(d, ['R=? [F "done"]', 'P=? [F "done"]'], "prism")
     assert values[0] == math.inf and values[1] == pytest.approx(0.5, rel=1e-9)
+
+
+# ---------------------------------------------------------------------- real runs
+TINY = {
+    "total_timesteps": 2048,
+    "n_envs": 8,
+    "n_steps": 64,
+    "batch_size": 256,
+    "n_epochs": 2,
+    "progress_bar": False,
+    "tensorboard": False,
+}
+
+
+@pytest.fixture(scope="module", params=["serving", "nuclear"])
+def trained_run(request, tmp_path_factory):
+    from ltlsafe.train import TrainConfig, evaluate, train
+
+    env = request.param
+    options = {"max_steps": 60} if env == "serving" else {"max_steps": 100, "visit_target": 2}
+    config = TrainConfig.from_dict({"env": env, "mode": "penalty", "env_options": options, **TINY})
+    run = tmp_path_factory.mktemp(env) / "run"
+    train(config, run)
+    evaluate(run, episodes=40, deterministic=False, seed=8)
+    return env, run
+
+
+def _compare_backends(result) -> int:
+    compared = 0
+    for chain in ("trajectory", "induced"):
+        for name, entry in result.results.items():
+            values = entry.get(chain) or {}
+            if not {"prism", "storm", "builtin"} <= set(values):
+                continue
+            p, s, b = (float(values[k]) for k in ("prism", "storm", "builtin"))
+            assert agree(p, s, 1e-6) and agree(p, b, 1e-6), f"{chain}.{name}: {p} {s} {b}"
+            compared += 1
+    return compared
+
+
+@pytest.mark.parametrize("abstraction", ["exact", "labels", "round:0:obs"])
+def test_prism_storm_builtin_agree_on_chains_of_real_runs(trained_run, abstraction):
+    from ltlsafe.verify.pipeline import verify_run
+
+    env, run = trained_run
+    extra = ['P=? [F "init"]', 'P=? [G !"init"]', 'P=? [F<=3 "init"]', 'P=? [X !"done"]']
+    result = verify_run(
+        run,
+        abstraction=abstraction,
+        backends=("all",),
+        properties=extra,
+        induced=env == "nuclear" and abstraction == "exact",
+        deterministic=False,
+        intervals=False,
+    )
+    assert set(result.backends) == {"storm", "prism", "builtin"}
+    assert _compare_backends(result) >= 8
+    # "init" after PRISM's start state (defect 1): every backend says 1, 0, 1.
+    for name, want in (("prop1", 1.0), ("prop2", 0.0), ("prop3", 1.0)):
+        for backend in ("storm", "prism", "builtin"):
+            assert result.results[name]["trajectory"][backend] == pytest.approx(want), name
+    assert result.solvers["prism"]["criterion"] == "absolute (-absolute)"

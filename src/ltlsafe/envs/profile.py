@@ -85,6 +85,14 @@ class EnvProfile:
             seed a number of steps no policy can complete that episode in fewer than.
         horizon_option: The option that is the step limit.
         default_horizon: Its default value.
+        abstractions: Named state abstractions of the environment's trajectories: name →
+            form of :mod:`ltlsafe.verify.abstraction` (``grid:2@0-5:obs+labels:collision``).
+            ``verify --validate`` scores them beside the generic ones, and
+            ``verify --abstraction NAME`` accepts the name.
+        step_bounds: ``module:function`` called as ``f(**options)``, giving recorded column →
+            the largest value it takes in one step (e.g. ``battery_used``): the range that
+            makes an expected total a *bounded* expectation for statistical model checking
+            (``verify --smc``); ``None`` = none known (Boolean labels and ``steps`` need none).
     """
 
     name: str
@@ -103,6 +111,8 @@ class EnvProfile:
     steps_lower_bound: str | None = None
     horizon_option: str = "max_steps"
     default_horizon: int = 200
+    abstractions: Mapping[str, str] = field(default_factory=dict)
+    step_bounds: str | None = None
 
     def __post_init__(self) -> None:
         for name, (kind, _) in self.mc_events.items():
@@ -155,6 +165,12 @@ class EnvProfile:
         if self.steps_lower_bound is None:
             return None
         return _load(self.steps_lower_bound)(seeds, **dict(options or {}))
+
+    def step_bound_values(self, options: Mapping[str, Any] | None = None) -> dict[str, float]:
+        """Recorded column → its largest value in one step, under the given options."""
+        if self.step_bounds is None:
+            return {}
+        return {str(k): float(v) for k, v in _load(self.step_bounds)(**dict(options or {})).items()}
 
     def horizon(self, options: Mapping[str, Any] | None = None) -> int:
         """The step limit under the given options."""

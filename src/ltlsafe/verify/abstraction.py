@@ -20,8 +20,10 @@ rows with equal keys are the same DTMC state. The string forms accepted by
     abstract state of a row describes where that step led.
 
 ``round`` and ``grid`` accept a suffix ``:obs`` (``round:2:obs``, ``grid:1.0@0,1:obs``) that
-drops the action from the key, a further coarsening. A Python callable ``f(df) -> keys``
-(one integer per row) is a user abstraction.
+drops the action from the key, a further coarsening. ``DIMS`` may hold ranges (``@0-5,9``).
+``A+B+…`` keeps the key columns of every part: ``grid:2@0-5:obs+grid:1@6-18:obs+labels:collision``
+is each robot's 2-unit grid cell, the seat flags and the collision label (with the monitor
+state). A Python callable ``f(df) -> keys`` (one integer per row) is a user abstraction.
 
 Keys are computed without a Python loop over rows: each row's key columns are hashed to 64
 bits in numpy, the hashes factorised by :func:`pandas.factorize`, and every row is compared
@@ -45,7 +47,10 @@ from ltlsafe.rundir.trajectories import trajectory_columns
 #: A user abstraction: the trajectory table → one integer key per row.
 KeyFunction = Callable[[pd.DataFrame], np.ndarray]
 
-ABSTRACTION_FORMS = "exact, round:D, grid:CELL[@DIMS], labels[:A,B,...] (round/grid take :obs)"
+ABSTRACTION_FORMS = (
+    "exact, round:D, grid:CELL[@DIMS], labels[:A,B,...] (round/grid take :obs), "
+    "and A+B+... of these"
+)
 
 
 _MIX_1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -306,9 +311,17 @@ class Abstraction:
     with_action: bool = True
     atoms: tuple[str, ...] | None = None
     function: KeyFunction | None = field(default=None, compare=False)
+    parts: tuple[Abstraction, ...] = ()
 
     def key_columns(self, df: pd.DataFrame) -> dict[str, np.ndarray]:
         """The 1-D columns whose value tuple is the abstract state of a row, by name."""
+        if self.kind == "composite":
+            # Each part's columns under its own prefix: two parts may read one column.
+            return {
+                f"{i}:{name}": values
+                for i, part in enumerate(self.parts)
+                for name, values in part.key_columns(df).items()
+            }
         groups = trajectory_columns(df)
         out: dict[str, np.ndarray] = {}
         if self.kind in ("exact", "round", "grid"):
@@ -425,6 +438,30 @@ def parse_abstraction(
     if not isinstance(spec, str):
         raise ConfigError(f"abstraction must be a string or a callable, got {type(spec).__name__}")
     text = spec.strip()
+    pieces = [p.strip() for p in re.split(r"\+(?=[A-Za-z])", text)]
+    if len(pieces) > 1:
+        parts = tuple(_parse_one(p, atoms) for p in pieces)
+        return Abstraction(name="+".join(p.name for p in parts), kind="composite", parts=parts)
+    return _parse_one(text, atoms)
+
+
+def _parse_dims(text: str, dims_text: str) -> tuple[int, ...]:
+    """``0,1,4-6`` → ``(0, 1, 4, 5, 6)`` (first appearance order, no repeats)."""
+    out: list[int] = []
+    for part in (p.strip() for p in dims_text.split(",")):
+        match = re.fullmatch(r"(\d+)(?:-(\d+))?", part)
+        if not match or (match.group(2) and int(match.group(2)) < int(match.group(1))):
+            raise ConfigError(
+                f"abstraction {text!r}: @DIMS must be comma-separated observation indices or "
+                f"ranges (e.g. @0,1,2 or @0-5), got {dims_text!r}"
+            )
+        low = int(match.group(1))
+        out += range(low, int(match.group(2) or low) + 1)
+    return tuple(dict.fromkeys(out))
+
+
+def _parse_one(text: str, atoms: Sequence[str] | None) -> Abstraction:
+    """One abstraction form (no ``+``)."""
     if text == "exact":
         return Abstraction(name="exact", kind="exact")
     if text == "labels" or text.startswith("labels:"):
@@ -452,14 +489,6 @@ def parse_abstraction(
                 f"abstraction {text!r}: grid:CELL needs a positive cell size, got "
                 f"{cell_text!r}; allowed forms: {ABSTRACTION_FORMS}"
             )
-        dims: tuple[int, ...] | None = None
-        if dims_text:
-            parts = [p.strip() for p in dims_text.split(",")]
-            if not all(re.fullmatch(r"\d+", p) for p in parts):
-                raise ConfigError(
-                    f"abstraction {text!r}: @DIMS must be comma-separated observation indices "
-                    f"(e.g. @0,1,2), got {dims_text!r}"
-                )
-            dims = tuple(dict.fromkeys(int(p) for p in parts))
+        dims = _parse_dims(text, dims_text) if dims_text else None
         return Abstraction(name=text, kind="grid", cell=cell, dims=dims, with_action=with_action)
     raise ConfigError(f"unknown abstraction {text!r}; allowed forms: {ABSTRACTION_FORMS}")

@@ -31,7 +31,9 @@ def register(subparsers: Any) -> None:
         "--abstraction",
         default="exact",
         help="exact (default: each distinct (observation, action)), round:D, "
-        "grid:CELL[@DIMS], labels[:A,B]; round/grid take a :obs suffix to drop the action",
+        "grid:CELL[@DIMS], labels[:A,B], A+B (the parts' keys together); round/grid take a "
+        ":obs suffix to drop the action; or a name the environment's profile declares "
+        "(its abstractions)",
     )
     p.add_argument(
         "--backend",
@@ -75,15 +77,62 @@ def register(subparsers: Any) -> None:
         help="whose evaluation to verify: model (default) or the policy given to "
         "`ltlsafe evaluate --policy` (its files are in RUN/eval/NAME/)",
     )
+    _add_fresh_arguments(p)
     p.set_defaults(handler=_handle)
     from ltlsafe.verify.mc_command import register_mc
 
     register_mc(subparsers)
 
 
-def _handle(args: argparse.Namespace) -> int:
-    from ltlsafe.verify.pipeline import format_summary, verify_run
+def _add_fresh_arguments(p: argparse.ArgumentParser) -> None:
+    """The options that run fresh episodes of the policy: --validate and --smc."""
+    p.add_argument(
+        "--validate",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run N fresh episodes of the policy and score each candidate abstraction "
+        "(generic and the environment's own) by how well its DTMC predicts them",
+    )
+    p.add_argument("--validate-seed", type=int, default=None, metavar="S", help=argparse.SUPPRESS)
+    p.add_argument(
+        "--smc",
+        action="store_true",
+        help="statistical model checking: estimate every property on fresh episodes with an "
+        "(epsilon, delta) guarantee (Okamoto bound), and run --smc-test queries (SPRT)",
+    )
+    p.add_argument("--epsilon", type=float, default=0.01, help="SMC half-width (default 0.01)")
+    p.add_argument("--delta", type=float, default=0.05, help="SMC error probability (0.05)")
+    p.add_argument(
+        "--smc-test",
+        action="append",
+        default=[],
+        metavar="Q",
+        help="threshold query for the SPRT, e.g. 'P>=0.99 [G !\"violated\"]' (repeatable)",
+    )
+    p.add_argument(
+        "--indifference",
+        type=float,
+        default=None,
+        help="SPRT indifference half-width (default min(epsilon, θ/2, (1-θ)/2))",
+    )
+    p.add_argument("--smc-seed", type=int, default=None, metavar="S", help=argparse.SUPPRESS)
 
+
+def _handle(args: argparse.Namespace) -> int:
+    from ltlsafe.errors import ConfigError
+    from ltlsafe.verify.pipeline import format_summary, verify_run
+    from ltlsafe.verify.smc import SmcOptions
+
+    if args.validate < 0:
+        raise ConfigError(f"--validate: needs a number of episodes >= 0, got {args.validate}")
+    if args.smc_test and not args.smc:
+        raise ConfigError("--smc-test needs --smc")
+    smc = None
+    if args.smc:  # checked here, before any chain is built
+        smc = SmcOptions(
+            args.epsilon, args.delta, tuple(args.smc_test), args.smc_seed, args.indifference
+        )
     result = verify_run(
         args.run,
         abstraction=args.abstraction,
@@ -93,6 +142,9 @@ def _handle(args: argparse.Namespace) -> int:
         deterministic=args.deterministic,
         intervals=not args.no_intervals,
         policy=args.policy,
+        validate=args.validate,
+        validate_seed=args.validate_seed,
+        smc=smc,
     )
     print(format_summary(result))
     return 0

@@ -17,7 +17,6 @@ parses its arguments and calls :func:`verify_run`.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -31,6 +30,8 @@ from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.rundir import RunDir
 from ltlsafe.verify.backends import BACKENDS
 from ltlsafe.verify.export import PM_STATE_LIMIT, write_dtmc_files
+from ltlsafe.verify.smc import SmcOptions
+from ltlsafe.verify.summary import format_summary
 
 __all__ = [
     "BACKEND_CHOICES",
@@ -110,6 +111,12 @@ class VerifyReport:
         induced: The exact induced chain, or ``None``.
         timings: ``read_seconds`` and ``total_seconds``.
         ltlsafe_version: The package version that verified.
+        solvers: Backend → its precision settings (PRISM's flags, Storm's and builtin's
+            stopping rules).
+        validation: The abstractions scored on fresh episodes (``--validate N``:
+            :func:`ltlsafe.verify.validation.validate_abstractions`), or ``None``.
+        smc: Statistical model checking on fresh episodes (``--smc``:
+            :func:`ltlsafe.verify.smc.run_smc`), or ``None``.
     """
 
     run: str
@@ -127,6 +134,9 @@ class VerifyReport:
     induced: ChainReport | None = None
     timings: dict[str, float] = field(default_factory=dict)
     ltlsafe_version: str = ""
+    solvers: dict[str, dict[str, Any]] = field(default_factory=dict)
+    validation: dict[str, Any] | None = None
+    smc: dict[str, Any] | None = None
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> VerifyReport:
@@ -155,6 +165,9 @@ class VerifyReport:
             "induced": None if self.induced is None else self.induced.to_json(),
             "timings": self.timings,
             "ltlsafe_version": self.ltlsafe_version,
+            "solvers": self.solvers,
+            "validation": self.validation,
+            "smc": self.smc,
         }
 
 
@@ -184,6 +197,9 @@ def verify_run(
     confidence: float = 0.95,
     write: bool = True,
     policy: str = "model",
+    validate: int = 0,
+    validate_seed: int | None = None,
+    smc: SmcOptions | None = None,
 ) -> VerifyReport:
     """Verify one run directory; write ``verify.json`` and ``dtmc/``; return the report.
 
@@ -201,13 +217,16 @@ def verify_run(
         write: write the files (``False`` only computes).
         policy: whose evaluation: ``model`` (the run's files) or the policy an evaluation
             ran with (``eval/<policy>/``: its trajectories, verify.json and dtmc/).
+        validate: run this many fresh episodes of the policy and score every candidate
+            abstraction's predictions on them (the ``validation`` block; 0 = no).
+        validate_seed: seed of the validation episodes (default: the evaluation's + 2e6).
+        smc: statistical model checking settings (the ``smc`` block), or ``None``.
 
     Raises:
         LtlsafeError: missing or malformed run files, an unknown abstraction or backend,
             an unparsable property, or a model checker that is not available.
     """
     from ltlsafe import __version__, atomic
-    from ltlsafe.verify.monte_carlo import monte_carlo_estimates
 
     t_start = time.perf_counter()
     facts = _read_run(RunDir(run_dir, policy))
@@ -218,15 +237,7 @@ def verify_run(
     checked = {k: v for k, v in props.items() if k not in skipped}
     if intervals:
         trajectory.interval = _interval_block(built, checked, confidence)
-    rewards = facts.profile.rewards if facts.profile else {}
-    events = facts.profile.mc_events if facts.profile else {}
-    mc = monte_carlo_estimates(
-        facts.trajectories,
-        horizon=facts.horizon,
-        confidence=confidence,
-        rewards=rewards,
-        events=events,
-    )
+    mc = _monte_carlo(facts, confidence)
     induced_report, induced_dtmc = None, None
     if induced:
         induced_dtmc, induced_report = _induced_chain(facts, deterministic, checked, names)
@@ -234,7 +245,7 @@ def verify_run(
         run=str(facts.run.root),
         env=facts.env,
         spec=facts.spec,
-        abstraction=built.abstraction.name,
+        abstraction=abstraction if _named(facts, abstraction) else built.abstraction.name,
         backends=names,
         horizon=facts.horizon,
         confidence=confidence,
@@ -246,7 +257,12 @@ def verify_run(
         induced=induced_report,
         timings={"read_seconds": read_seconds},
         ltlsafe_version=__version__,
+        solvers=solver_settings(names),
     )
+    if validate:
+        report.validation = _validation(facts, checked, validate, validate_seed, names[0])
+    if smc is not None:
+        report.smc = _smc(facts, checked, smc)
     if write:
         dtmc_dir = facts.run.dtmc_dir
         dtmc_dir.mkdir(parents=True, exist_ok=True)
@@ -257,6 +273,58 @@ def verify_run(
     if write:
         atomic.write_json(facts.run.verify, report.to_json())
     return report
+
+
+def solver_settings(backends: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Backend → its precision settings (each backend module's ``SETTINGS``)."""
+    from ltlsafe.verify.backends import load_backend
+
+    return {name: dict(getattr(load_backend(name), "SETTINGS", {})) for name in backends}
+
+
+def _monte_carlo(facts: _RunFacts, confidence: float) -> dict[str, Any]:
+    """The Monte Carlo estimates of the recorded episodes (the profile's rewards, events)."""
+    from ltlsafe.verify.monte_carlo import monte_carlo_estimates
+
+    return monte_carlo_estimates(
+        facts.trajectories,
+        horizon=facts.horizon,
+        confidence=confidence,
+        rewards=facts.profile.rewards if facts.profile else {},
+        events=facts.profile.mc_events if facts.profile else {},
+    )
+
+
+def _named(facts: _RunFacts, abstraction: str) -> str | None:
+    """The form of an abstraction named in the environment's profile, or ``None``."""
+    named = facts.profile.abstractions if facts.profile else {}
+    return named.get(abstraction) if isinstance(abstraction, str) else None
+
+
+def _atoms(facts: _RunFacts) -> tuple[str, ...] | None:
+    """The spec's atoms (for the ``labels`` abstraction), or ``None`` when it does not compile."""
+    if not facts.spec:
+        return None
+    from ltlsafe.logic import compile as compile_spec
+
+    try:
+        return tuple(compile_spec(facts.spec).atoms)
+    except LtlsafeError:
+        return None
+
+
+def _validation(
+    facts: _RunFacts, checked: Mapping[str, str], episodes: int, seed: int | None, backend: str
+) -> dict[str, Any]:
+    from ltlsafe.verify.validation import validate_run
+
+    return validate_run(facts, checked, episodes, seed, backend=backend, atoms=_atoms(facts))
+
+
+def _smc(facts: _RunFacts, checked: Mapping[str, str], options: SmcOptions) -> dict[str, Any]:
+    from ltlsafe.verify.smc import smc_for_run
+
+    return smc_for_run(facts, checked, options)
 
 
 # ---------------------------------------------------------------------- the run's facts
@@ -345,19 +413,11 @@ def _trajectory_chain(
     """The trajectory DTMC, its report, and the properties that did not resolve on it."""
     from ltlsafe.verify.from_trajectories import build_dtmc_from_trajectories
 
-    atoms = None
-    if facts.spec:
-        try:
-            from ltlsafe.logic import compile as compile_spec
-
-            atoms = tuple(compile_spec(facts.spec).atoms)
-        except LtlsafeError:
-            atoms = None
     profile = facts.profile
     built = build_dtmc_from_trajectories(
         facts.trajectories,
-        abstraction,
-        atoms=atoms,
+        _named(facts, abstraction) or abstraction,
+        atoms=_atoms(facts),
         validate=False,
         rewards=profile.rewards if profile else None,
         safety_labels=profile.safety_labels if profile else (),
@@ -465,47 +525,3 @@ def _results(
             entry["induced"] = {b: v[name] for b, v in induced.values.items() if name in v}
         results[name] = entry
     return results
-
-
-# ---------------------------------------------------------------------- text
-def _fmt(v: Any) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, float):
-        return "inf" if math.isinf(v) else f"{v:.6g}"
-    return str(v)
-
-
-def format_summary(report: VerifyReport) -> str:
-    """A plain-text table of the results (one line per property)."""
-    backends = report.backends
-    head = ["property", *[f"traj/{b}" for b in backends], "interval", "MC [95% CI]"]
-    if report.induced is not None:
-        head += [f"induced/{b}" for b in backends]
-    rows = [head]
-    for name, entry in report.results.items():
-        traj = entry["trajectory"]
-        iv = traj.get("interval")
-        mc = entry.get("mc")
-        row = [name, *[_fmt(traj.get(b)) for b in backends]]
-        row.append(f"[{_fmt(iv[0])}, {_fmt(iv[1])}]" if iv else "-")
-        row.append(f"{_fmt(mc['value'])} [{_fmt(mc['low'])}, {_fmt(mc['high'])}]" if mc else "-")
-        if report.induced is not None:
-            row += [_fmt(entry.get("induced", {}).get(b)) for b in backends]
-        rows.append(row)
-    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
-    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
-    d = report.trajectory.dtmc
-    lines.append(
-        f"trajectory DTMC ({report.abstraction}): {d['states']} states, "
-        f"{d['transitions']} transitions from {d['episodes']} episodes / {d['steps']} steps"
-    )
-    if report.induced is not None:
-        i = report.induced.dtmc
-        lines.append(
-            f"induced DTMC: {i['states']} states, {i['transitions']} transitions, built in "
-            f"{i['build_seconds']:.2f} s"
-        )
-    for name, reason in report.skipped.items():
-        lines.append(f"skipped {name}: {reason}")
-    return "\n".join(lines)

@@ -2,7 +2,18 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from ltlsafe.envs.profile import DefaultProperty, EnvProfile
+
+
+def step_bounds(**options: Any) -> dict[str, float]:
+    """The largest ``battery_used`` and ``radiation`` of one step (two robots, one move each)."""
+    from ltlsafe.envs.nuclear.model import NuclearPlantOptions
+
+    o = NuclearPlantOptions.from_kwargs(**options)
+    return {"battery_used": 2.0 * float(o.move_battery), "radiation": 2.0}
+
 
 NUCLEAR = EnvProfile(
     name="nuclear",
@@ -31,4 +42,5 @@ NUCLEAR = EnvProfile(
     mc_events={"exceed": ("ever", "label:exceed")},
     summary_metrics={"battery": "battery_used", "radiation": "radiation"},
     model="ltlsafe.envs.nuclear.model:NuclearPlantModel",
+    step_bounds="ltlsafe.envs.nuclear.profile:step_bounds",
 )

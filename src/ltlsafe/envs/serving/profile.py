@@ -2,7 +2,24 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from ltlsafe.envs.profile import DefaultProperty, EnvProfile
+
+
+def step_bounds(**options: Any) -> dict[str, float]:
+    """The largest ``battery_used`` of one step: every robot moves a full step."""
+    from ltlsafe.envs.serving.options import ServingOptions
+
+    o = ServingOptions.from_kwargs(**options)
+    return {"battery_used": len(o.robot_starts) * float(o.battery_drain) * float(o.step_length)}
+
+
+def _cells(cell: float) -> str:
+    """Each robot's grid cell (observation 0-5: x, y of three robots), the open requests
+    (6-18: the seat flags) and the collision label with the monitor state (default layout)."""
+    return f"grid:{cell:g}@0-5:obs+grid:1@6-18:obs+labels:collision"
+
 
 SERVING = EnvProfile(
     name="serving",
@@ -32,4 +49,8 @@ SERVING = EnvProfile(
     },
     reference_policies={"heuristic": "ltlsafe.envs.serving.heuristic:HeuristicPolicy"},
     steps_lower_bound="ltlsafe.envs.serving.heuristic:arrival_lower_bound",
+    # Abstractions that generalise where the paper's (observation, action) mapping gives one
+    # state per recorded step; `ltlsafe verify --validate N` scores them on fresh episodes.
+    abstractions={f"cells{c:g}": _cells(c) for c in (1.0, 2.0, 5.0)},
+    step_bounds="ltlsafe.envs.serving.profile:step_bounds",
 )

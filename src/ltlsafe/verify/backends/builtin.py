@@ -52,6 +52,14 @@ DIRECT_SOLVE_MAX = 2000
 ITERATIVE_RTOL = 1e-12
 """Relative residual tolerance of the iterative solvers."""
 
+SETTINGS = {
+    "method": f"graph analysis, then sparse LU (<= {DIRECT_SOLVE_MAX} unknowns, or per "
+    "strongly connected component in topological order), else BiCGSTAB",
+    "criterion": "relative residual (iterative solves; checked)",
+    "precision": ITERATIVE_RTOL,
+}
+"""What ``verify.json`` records about this backend's precision."""
+
 
 class SolverError(LtlsafeError, RuntimeError):
     """The built-in linear solver did not converge (report it; try --backend storm)."""

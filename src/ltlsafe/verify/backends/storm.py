@@ -28,6 +28,13 @@ from ltlsafe.verify.properties import Not, ProbQuery, Property
 PRECISION = "1e-10"
 """Relative precision of Storm's value iteration (a decimal string: an exact Rational)."""
 
+SETTINGS = {
+    "method": "native solver, optimistic value iteration",
+    "criterion": "relative",
+    "precision": float(PRECISION),
+}
+"""What ``verify.json`` records about this backend's precision."""
+
 
 class StormNotAvailable(LtlsafeError, ImportError):
     """stormpy cannot be imported."""

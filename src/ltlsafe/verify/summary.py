@@ -1,0 +1,133 @@
+"""The plain-text summary ``ltlsafe verify`` prints: results, chains, validation, SMC.
+
+It reads a :class:`~ltlsafe.verify.pipeline.VerifyReport` (any object with its attributes;
+typed loosely so this module does not import the pipeline that imports it).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+
+def fmt(v: Any) -> str:
+    """A value for a text table: 6 significant digits, ``inf``, ``-`` for none."""
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return "inf" if math.isinf(v) else f"{v:.6g}"
+    return str(v)
+
+
+def table(rows: Sequence[Sequence[str]]) -> list[str]:
+    """Left-aligned columns, two spaces apart."""
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
+
+
+def format_summary(report: Any) -> str:
+    """A plain-text table of the results (one line per property), then the extra blocks."""
+    backends = report.backends
+    head = ["property", *[f"traj/{b}" for b in backends], "interval", "MC [95% CI]"]
+    if report.induced is not None:
+        head += [f"induced/{b}" for b in backends]
+    rows = [head]
+    for name, entry in report.results.items():
+        traj = entry["trajectory"]
+        iv = traj.get("interval")
+        mc = entry.get("mc")
+        row = [name, *[fmt(traj.get(b)) for b in backends]]
+        row.append(f"[{fmt(iv[0])}, {fmt(iv[1])}]" if iv else "-")
+        row.append(f"{fmt(mc['value'])} [{fmt(mc['low'])}, {fmt(mc['high'])}]" if mc else "-")
+        if report.induced is not None:
+            row += [fmt(entry.get("induced", {}).get(b)) for b in backends]
+        rows.append(row)
+    lines = table(rows)
+    d = report.trajectory.dtmc
+    lines.append(
+        f"trajectory DTMC ({report.abstraction}): {d['states']} states, "
+        f"{d['transitions']} transitions from {d['episodes']} episodes / {d['steps']} steps"
+    )
+    if d.get("restates_sample"):
+        lines.append(
+            f"  {d['visited_once_fraction']:.0%} of its states are visited once: the chain "
+            "restates the sample (its values are the sample's averages); --validate N scores "
+            "generalising abstractions on fresh episodes"
+        )
+    for label, renamed in (d.get("renamed_labels") or {}).items():
+        lines.append(f"  label {label!r} is {renamed!r} in the DTMC (a PRISM keyword)")
+    if report.induced is not None:
+        i = report.induced.dtmc
+        lines.append(
+            f"induced DTMC: {i['states']} states, {i['transitions']} transitions, built in "
+            f"{i['build_seconds']:.2f} s"
+        )
+    for name, reason in report.skipped.items():
+        lines.append(f"skipped {name}: {reason}")
+    if report.validation:
+        lines += format_validation(report.validation)
+    if report.smc:
+        lines += format_smc(report.smc)
+    return "\n".join(lines)
+
+
+def format_validation(block: dict[str, Any]) -> list[str]:
+    """The validation table: per abstraction, states, visited-once share, score, coverage."""
+    lines = [
+        f"validation on {block['episodes']} fresh episodes (seed {block['seed']}; "
+        f"{block['backend']}); observed [95% CI]:"
+    ]
+    observed = block["observed"]
+    lines += [
+        f"  {k}: {fmt(v['value'])} [{fmt(v['low'])}, {fmt(v['high'])}]" for k, v in observed.items()
+    ]
+    props = list(observed)
+    rows = [["abstraction", "states", "once", "score", "covered", *props]]
+    for name, chain in block["chains"].items():
+        if "error" in chain:
+            rows.append([name, "-", "-", "-", chain["error"], *["-"] * len(props)])
+            continue
+        preds = block["abstractions"].get(name, {})
+        cells = [
+            fmt(preds[p]["predicted"]) + ("" if preds[p]["covered"] else " ✗")
+            if p in preds
+            else "-"
+            for p in props
+        ]
+        rows.append(
+            [
+                name,
+                str(chain["states"]),
+                f"{chain['visited_once_fraction']:.2f}",
+                fmt(chain["score"]),
+                f"{chain['covered']}/{len(preds)}",
+                *cells,
+            ]
+        )
+    lines += ["  " + line for line in table(rows)]
+    lines.append(f"  best: {block['best']} ({block['rule']}); ✗ = outside the observed CI")
+    return lines
+
+
+def format_smc(block: dict[str, Any]) -> list[str]:
+    """The SMC estimates with their guarantee, and the threshold tests' verdicts."""
+    lines = [
+        f"SMC: epsilon {block['epsilon']}, delta {block['delta']}: "
+        f"{block['episodes_required']} episodes (Okamoto), {block['episodes_run']} run"
+    ]
+    for name, e in block["estimates"].items():
+        lines.append(
+            f"  {name}: {fmt(e['value'])} ± {fmt(e['epsilon_abs'])} "
+            f"(range [0, {fmt(e['range'][1])}])"
+        )
+    for name, reason in block["skipped"].items():
+        lines.append(f"  {name}: skipped ({reason})")
+    for name, t in block["tests"].items():
+        lines.append(
+            f"  {name}: {t['text']} {t['verdict']} after {t['episodes_used']} episodes "
+            f"(SPRT, indifference ±{fmt(t['indifference'])}, alpha = beta = {fmt(t['alpha'])})"
+        )
+    return lines
