@@ -242,6 +242,38 @@ def test_predict_labels_equals_the_labels_of_stepping() -> None:
     check_predict_labels(core, candidates=12, rounds=15)
 
 
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"max_open": 2, "initial_requests": 1},
+        {"battery_capacity": 0.05, "battery_drain": 0.1, "quota": 3, "max_steps": 30},
+        {"request_prob": 0.5, "safety_distance": 2.5, "service_range": 1.5},
+    ],
+)
+def test_predict_labels_for_one_candidate_is_bit_identical_to_step(options: dict) -> None:
+    """The K = 1 path (the shield's first check) gives the step's labels bit for bit."""
+    import copy
+
+    core = ServingRobotsCore(8, **{"request_prob": 0.1, **options})
+    core.reset(seed=3)
+    gen = np.random.default_rng(5)
+    for _ in range(120):
+        actions = gen.integers(0, 8, size=(8, 3))
+        one = core.predict_labels(actions)
+        k1 = core.predict_labels(actions[:, None, :])
+        general = core.predict_labels(np.repeat(actions[:, None, :], 2, axis=1))
+        stepped = copy.deepcopy(core).step(actions)[4]
+        assert set(one) == set(stepped)
+        for name, actual in stepped.items():
+            assert one[name].shape == (8,) and one[name].dtype == actual.dtype, name
+            assert np.array_equal(one[name], actual), name  # bit-identical floats too
+            assert k1[name].shape == (8, 1) and np.array_equal(k1[name][:, 0], actual), name
+            assert np.array_equal(general[name][:, 0], actual), name
+        out = core.step(actions)
+        core.reset_where(out[2] | out[3])
+
+
 def test_predict_labels_all_512_joint_actions() -> None:
     core = quiet_core(2)
     core.set_state(0, positions=[[3.0, 5.0], [3.9, 5.0], [8.0, 8.0]])

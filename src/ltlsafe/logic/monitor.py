@@ -25,8 +25,6 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from enum import IntEnum
 
 import numpy as np
 
@@ -37,8 +35,19 @@ from ltlsafe.logic.automaton import (
     Letter,
     compile_automata,
 )
-from ltlsafe.logic.predicates import CompiledPredicate, compile_predicate, get_label
-from ltlsafe.logic.semantics import Trace, label_value
+from ltlsafe.logic.batched import GlobalStepper, fits, generate_step
+from ltlsafe.logic.predicates import (
+    CompiledPredicate,
+    check_signal,
+    compile_predicate,
+    get_label,
+    missing_label,
+    nan_error,
+    signal_names,
+)
+from ltlsafe.logic.robustness import Robustness, RobustnessTracker
+from ltlsafe.logic.scalar import ScalarParts, StepFn, build_step, fmin
+from ltlsafe.logic.semantics import Trace
 from ltlsafe.logic.syntax import (
     Atom,
     Const,
@@ -49,43 +58,10 @@ from ltlsafe.logic.syntax import (
     Predicate,
     Xor,
 )
+from ltlsafe.logic.traces import trace_states
+from ltlsafe.logic.verdict import Run, Verdict
 
 __all__ = ["Monitor", "Robustness", "RobustnessTracker", "Run", "Verdict", "compile"]
-
-
-class Verdict(IntEnum):
-    """Three-valued verdict; arrays hold these integers (int8)."""
-
-    PENDING = 0
-    SATISFIED = 1
-    VIOLATED = 2
-
-    def __str__(self) -> str:
-        # IntEnum prints as its number since Python 3.11; users read verdicts by name.
-        return self.name
-
-
-@dataclass(frozen=True)
-class Run:
-    """A recorded trace run through the monitor step by step (:meth:`Monitor.run`).
-
-    Attributes:
-        verdicts: ``(T,)`` int8 online verdict after each step.
-        violations: ``(T,)`` int32 violations counted at each step.
-        margins: ``(T,)`` float64 robustness margin at each step.
-        final: the end-of-trace verdict.
-    """
-
-    verdicts: np.ndarray
-    violations: np.ndarray
-    margins: np.ndarray
-    final: Verdict
-
-    @property
-    def first_violation(self) -> int | None:
-        """The first step whose online verdict is VIOLATED, or None."""
-        hits = np.flatnonzero(self.verdicts == Verdict.VIOLATED)
-        return int(hits[0]) if hits.size else None
 
 
 def _polarities(f: Formula, pos: bool, out: dict[Predicate, set[bool]]) -> None:
@@ -130,7 +106,8 @@ class _Table:
 class Monitor:
     """A compiled formula: vectorised DFA tables for N environments at once.
 
-    Build one with :func:`compile`. All methods are pure: the state is the caller's array.
+    Build one with :func:`compile`. All methods are pure: the state is the caller's array
+    (or, for one environment, the caller's tuple: :meth:`step_one`).
 
     Attributes:
         formula: the formula monitored.
@@ -157,20 +134,21 @@ class Monitor:
         self._preds: dict[int, CompiledPredicate] = {
             j: compile_predicate(x) for j, x in enumerate(letters) if isinstance(x, Predicate)
         }
-        names = {x.name for x in letters if isinstance(x, Atom)}
-        for p in self._preds.values():
-            names.update(p.signals)
+        self._signals = signal_names(list(self._preds.values()))
+        names = {x.name for x in letters if isinstance(x, Atom)} | set(self._signals)
         self.atoms: tuple[str, ...] = tuple(sorted(names))
         self._tables = [_Table(a, [index[x] for x in a.letters]) for a in self.automata]
         self.n_automata = len(self.automata)
         self.n_states: tuple[int, ...] = tuple(a.n_states for a in self.automata)
         self._initial = np.array([a.initial for a in self.automata], dtype=np.int32)
+        self._initial_one: tuple[int, ...] = tuple(int(a.initial) for a in self.automata)
         self._build_fast_tables()
         pol: dict[Predicate, set[bool]] = {}
         _polarities(formula, True, pol)
         self._margin_preds = [
             (compile_predicate(p), 1.0 if True in s else -1.0) for p, s in pol.items()
         ]
+        self._margin_signals = signal_names([p for p, _ in self._margin_preds])
 
     def __repr__(self) -> str:
         return f"Monitor({self.formula!r}, n_states={self.n_states})"
@@ -187,23 +165,42 @@ class Monitor:
         codes = []
         for t in self._tables:
             v = t.verdicts.astype(np.int64)  # int8 would overflow for more than 126 automata
-            c = np.where(v == 2, viol_code, v)
-            codes.append(c)
+            codes.append(np.where(v == 2, viol_code, v))
         self._sbase = np.concatenate([[0], np.cumsum([c.size for c in codes])[:-1]]).astype(
             np.int64
         )
         self._vcode = np.concatenate(codes)
         self._vcode_list = [c.tolist() for c in codes]
-        self._lists: list[tuple[list[list[int]], list[list[int]], list[int]]] | None = None
         total = np.arange(k_count * viol_code + 1)
         lut = np.where(total >= viol_code, 2, np.where(total == k_count, 1, 0))
         self._vlut = lut.astype(np.int8)
+        self._vlut_list: list[int] = self._vlut.tolist()
         # Per transition, cost and the verdict code of the target packed into one integer,
         # cost * M + code: packed values add up across automata, so one take per automaton
         # and one divmod at the end give both the summed cost and the summed verdict code.
-        self._pack = k_count * viol_code + 1
+        # A power of two, so the step splits the sum with a shift and a mask.
+        self._pack_bits = (k_count * viol_code).bit_length()
+        self._pack = 1 << self._pack_bits
+        max_cost = sum(int(t.out.max(initial=0)) for t in self._tables)
+        wide = (max_cost + 1) * self._pack >= 1 << 31
+        self._packed_dtype = np.int64 if wide else np.int32
         for t, c in zip(self._tables, codes):
-            t.packed = (t.out.astype(np.int64) * self._pack + c[t.delta]).astype(np.int64)
+            t.packed = (t.out.astype(np.int64) * self._pack + c[t.delta]).astype(self._packed_dtype)
+        self._global: GlobalStepper | None = None
+        if fits(len(self._letters), self.n_states):
+            self._global = GlobalStepper(
+                len(self._letters),
+                [t.auto.delta for t in self._tables],
+                [t.auto.out for t in self._tables],
+                [t.positions for t in self._tables],
+                codes,
+                self._vlut,
+                self._pack_bits,
+            )
+            # Instance attribute: later calls of ``monitor.step`` run the generated code.
+            self.__dict__["step"] = generate_step(
+                self._global, self._atom_names, self._preds, self._step_general
+            )
 
     # ------------------------------------------------------------------ state and step
     def reset(self, n: int) -> np.ndarray:
@@ -213,17 +210,21 @@ class Monitor:
         return np.tile(self._initial, (int(n), 1))
 
     def _bits(self, labels: Mapping[str, object], n: int) -> list[np.ndarray]:
+        """Per global letter, its truth in every environment (bool ``(n,)``)."""
+        # Each signal is read (and checked for NaN) once, however many predicates read it.
+        sig = {s: check_signal(get_label(labels, s), s) for s in self._signals}
         bits: list[np.ndarray] = []
+        shape = (n,)
         for j, name in enumerate(self._atom_names):
             if name is not None:
                 arr = get_label(labels, name)
                 if arr.dtype != np.bool_:
                     arr = arr.astype(bool)
             else:
-                arr = self._preds[j].truth(labels)  # type: ignore[arg-type]
-            if arr.shape != (n,):
+                arr = self._preds[j].truth_of_floats(sig)
+            if arr.shape != shape:
                 if arr.ndim == 0 or arr.shape == (1,):
-                    arr = np.broadcast_to(arr.reshape(()), (n,))
+                    arr = np.broadcast_to(arr.reshape(()), shape)
                 else:
                     what = name if name is not None else repr(self._letters[j])
                     raise LtlsafeError(
@@ -260,23 +261,38 @@ class Monitor:
 
         Raises:
             LabelError: a label the formula reads is missing (the message lists those given).
+            LtlsafeError: a signal is NaN (bad input, docs/logic.md), or a label's shape is
+                not ``(n,)``.
         """
+        return self._step_general(state, labels)
+
+    def _step_general(
+        self, state: np.ndarray, labels: Mapping[str, object]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`step` for any input (the generated fast step falls back to it)."""
         state = np.asarray(state)
         if state.ndim != 2 or state.shape[1] != self.n_automata:
             raise LtlsafeError(
                 f"monitor state must have shape (n, {self.n_automata}), got {state.shape}"
             )
         n = state.shape[0]
-        if n == 1:  # a single environment: plain Python on lists beats ~10 numpy calls
-            return self._step_one(state, labels)
-        bits = [b.astype(np.intp) for b in self._bits(labels, n)]
-        if self.n_automata == 1:  # the common case: contiguous 1-D arithmetic only
-            t = self._tables[0]
-            idx = np.multiply(state[:, 0], t.n_letters, dtype=np.intp)
-            for j, g in enumerate(t.positions):
-                idx += bits[g] << j if j else bits[g]
-            q = t.delta.take(idx)
-            return q.reshape(n, 1), self._vlut.take(self._vcode.take(q)), t.out.take(idx)
+        if n == 1:  # one environment: the plain-Python step beats ~10 numpy calls
+            q, v, c = self.step_one(tuple(state[0].tolist()), self._labels_one(labels))
+            return (
+                np.array([q], dtype=np.int32),
+                np.array([v], dtype=np.int8),
+                np.array([c], dtype=np.int32),
+            )
+        bits = self._bits(labels, n)
+        if self._global is not None:
+            return self._global.step(state, bits)
+        return self._step_local(state, [b.astype(np.intp) for b in bits])
+
+    def _step_local(
+        self, state: np.ndarray, bits: list[np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per automaton, its own letter from its own bits (many letters: no wide tables)."""
+        n = state.shape[0]
         new = np.empty((n, self.n_automata), dtype=np.int32)
         packed: np.ndarray | None = None
         for k, t in enumerate(self._tables):
@@ -285,40 +301,112 @@ class Monitor:
                 idx += bits[g] << j if j else bits[g]
             new[:, k] = t.delta.take(idx)
             if packed is None:
-                packed = t.packed.take(idx)
+                packed = t.packed.astype(np.int64).take(idx)
             else:
                 packed += t.packed.take(idx)
         assert packed is not None  # a monitor has at least one automaton
         cost, vsum = np.divmod(packed, self._pack)
         return new, self._vlut.take(vsum), cost.astype(np.int32)
 
-    def _step_one(
-        self, state: np.ndarray, labels: Mapping[str, object]
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        bits = [bool(b[0]) for b in self._bits(labels, 1)]
-        lists = self._lists
-        if lists is None:
-            lists = self._lists = [
-                (t.auto.delta.tolist(), t.auto.out.tolist(), t.positions) for t in self._tables
-            ]
-        vcode = self._vcode_list
-        row = state[0].tolist()
-        new, cost, vsum = [], 0, 0
-        for k, (delta, out, pos) in enumerate(lists):
-            letter = 0
-            for j, g in enumerate(pos):
-                if bits[g]:
-                    letter |= 1 << j
-            q = row[k]
-            cost += out[q][letter]
-            q = delta[q][letter]
-            new.append(q)
-            vsum += vcode[k][q]
-        return (
-            np.array([new], dtype=np.int32),
-            np.array([self._vlut[vsum]], dtype=np.int8),
-            np.array([cost], dtype=np.int32),
-        )
+    def _labels_one(self, labels: Mapping[str, object]) -> dict[str, object]:
+        """The labels of one environment as Python scalars (from ``(1,)`` arrays or scalars)."""
+        out: dict[str, object] = {}
+        for name in self.atoms:
+            arr = get_label(labels, name)
+            if arr.shape not in ((), (1,)):
+                raise LtlsafeError(
+                    f"label {name} has shape {arr.shape}; the monitor state is for 1 "
+                    "environment, so it must have shape (1,)"
+                )
+            out[name] = arr.item()
+        return out
+
+    # ------------------------------------------------------------------ one environment
+    def reset_one(self) -> tuple[int, ...]:
+        """Initial state of one environment for :meth:`step_one`: a tuple, one int per automaton."""
+        return self._initial_one
+
+    def step_one(
+        self, state: tuple[int, ...], labels: Mapping[str, object]
+    ) -> tuple[tuple[int, ...], int, int]:
+        """Advance one environment by one step, in plain Python (no numpy call).
+
+        The same transition as :meth:`step` on a batch of one — same new state, verdict and
+        violations — at a fraction of the cost (see :mod:`ltlsafe.logic.scalar`).
+
+        Args:
+            state: from :meth:`reset_one` or a previous :meth:`step_one` (a tuple: pure).
+            labels: name → Python bool / number (numpy scalars work too); extra keys are
+                ignored.
+
+        Returns:
+            ``(new_state, verdict, violations)`` with the verdict an int of :class:`Verdict`.
+
+        Raises:
+            LabelError: a label the formula reads is missing.
+            LtlsafeError: a signal is NaN or not a number.
+        """
+        return self._scalar_step()(state, labels)
+
+    def one_step_function(self) -> StepFn:
+        """The function :meth:`step_one` runs (generated for this formula); calling it
+        directly saves a method call per step, which a caller stepping one environment in
+        a loop may want."""
+        return self._scalar_step()
+
+    def _scalar_step(self) -> StepFn:
+        fn: StepFn | None = self.__dict__.get("_step_fn")
+        if fn is None:
+            parts = ScalarParts(
+                atom_names=self._atom_names,
+                preds=self._preds,
+                positions=[t.positions for t in self._tables],
+                delta=[t.auto.delta for t in self._tables],
+                out=[t.auto.out for t in self._tables],
+                vcode=self._vcode_list,
+                verdicts=[t.verdicts for t in self._tables],
+                vlut=self._vlut_list,
+            )
+            fn = build_step(parts)
+            self.__dict__["_step_fn"] = fn
+            # Later calls find the generated function itself: one Python call per step.
+            self.__dict__["step_one"] = fn
+        return fn
+
+    def verdict_one(self, state: tuple[int, ...]) -> int:
+        """Online verdict of one environment's state, as :meth:`step_one` returned it."""
+        codes = self._vcode_list
+        return self._vlut_list[sum(codes[k][q] for k, q in enumerate(state))]
+
+    def final_one(self, state: tuple[int, ...], *, truncated: bool) -> int:
+        """:meth:`final` for one environment (an int of :class:`Verdict`)."""
+        if state[0] == self._initial_one[0]:
+            return int(Verdict.PENDING)
+        if truncated:
+            return self.verdict_one(state)
+        ok = all(t.accepting_end[q] for t, q in zip(self._tables, state))
+        return int(Verdict.SATISFIED if ok else Verdict.VIOLATED)
+
+    def final_violations_one(self, state: tuple[int, ...]) -> int:
+        """:meth:`final_violations` for one environment."""
+        return sum(int(t.auto.open_violations[q]) for t, q in zip(self._tables, state))
+
+    def margin_one(self, labels: Mapping[str, object]) -> float:
+        """:meth:`margin` for one environment's labels (Python scalars), as a float."""
+        values: dict[str, float] = {}
+        for name in self._margin_signals:
+            try:
+                v = float(labels[name])  # type: ignore[arg-type]
+            except KeyError:
+                raise missing_label(labels, name) from None
+            if v != v:
+                raise nan_error(name)
+            values[name] = v
+        result = float("inf")
+        for i, (p, sign) in enumerate(self._margin_preds):
+            m = p.margin_scalar(values) * sign
+            result = m if i == 0 else fmin(result, m)
+        return result
 
     def verdict(self, state: np.ndarray) -> np.ndarray:
         """Online verdict of a state (int8 ``(n,)``), as :meth:`step` returned it."""
@@ -373,48 +461,28 @@ class Monitor:
         predicates sit under ``G`` this is the per-step robustness of the invariant; use
         :class:`RobustnessTracker` for the running min/max. ``+inf`` when the formula has no
         numeric predicate.
+
+        Raises:
+            LtlsafeError: a signal is NaN (bad input).
         """
+        n = 1
+        for v in labels.values():
+            shape = np.shape(v)  # type: ignore[call-overload]
+            n = shape[0] if shape else 1
+            break
         if not self._margin_preds:
-            n = 1
-            for v in labels.values():
-                shape = np.asarray(v).shape
-                n = shape[0] if shape else 1
-                break
             return np.full(n, np.inf)
+        sig = {s: check_signal(get_label(labels, s), s) for s in self._margin_signals}
         result: np.ndarray | None = None
         for p, sign in self._margin_preds:
-            m = p.margin(labels) * sign  # type: ignore[arg-type]
+            m = p.margin(sig) * sign
             result = m if result is None else np.minimum(result, m)
         assert result is not None
-        return np.atleast_1d(result).astype(np.float64, copy=False)
+        if result.ndim == 0:  # predicates over constants only: one margin for every copy
+            return np.full(n, float(result))
+        return result.astype(np.float64, copy=False)
 
     # ------------------------------------------------------------------ recorded traces
-    def _trace_letters(self, trace: Trace) -> list[np.ndarray]:
-        """Per global letter, its truth at every step of a trace (bool ``(T,)``)."""
-        steps = len(trace)
-        atoms = {x for x in self._atom_names if x is not None}
-        signals = {s for p in self._preds.values() for s in p.signals}
-        bools: dict[str, np.ndarray] = {}
-        nums: dict[str, np.ndarray] = {}
-        for name in self.atoms:
-            col = [label_value(s, name, trace, i) for i, s in enumerate(trace)]
-            try:
-                if name in atoms:
-                    bools[name] = np.array([bool(v) for v in col], dtype=bool)
-                if name in signals:
-                    nums[name] = np.array(col, dtype=np.float64)
-            except (TypeError, ValueError):
-                raise LtlsafeError(
-                    f"label {name!r} has a value that is not a bool or number: {col[:5]!r}"
-                ) from None
-        bits: list[np.ndarray] = []
-        for j, atom in enumerate(self._atom_names):
-            if atom is not None:
-                bits.append(bools[atom])
-            else:
-                bits.append(np.broadcast_to(self._preds[j].truth(nums), (steps,)))
-        return bits
-
     def run(self, trace: Trace, *, truncated: bool = False) -> Run:
         """Run a recorded trace step by step: per-step verdicts, violations, margins.
 
@@ -423,35 +491,17 @@ class Monitor:
             truncated: whether the trace is a prefix (time-limit cut) rather than complete.
 
         Raises:
-            LtlsafeError: the trace is empty.
+            LtlsafeError: the trace is empty, or a signal is NaN (the message names the step).
             LabelError: a step lacks a label the formula reads.
         """
+        states, costs = trace_states(self, trace)
         steps = len(trace)
-        if steps == 0:
-            raise LtlsafeError("cannot check an empty trace: no verdict is defined on it")
-        bits = self._trace_letters(trace)
-        states = np.empty((steps, self.n_automata), dtype=np.int32)
-        costs = np.zeros(steps, dtype=np.int32)
-        for k, t in enumerate(self._tables):
-            letters = self._letter(t, bits) if t.positions else np.zeros(steps, dtype=np.intp)
-            delta = t.auto.delta.tolist()
-            out = t.auto.out.tolist()
-            q = t.initial
-            col = np.empty(steps, dtype=np.int32)
-            cost = np.empty(steps, dtype=np.int32)
-            for i, letter in enumerate(letters.tolist()):
-                cost[i] = out[q][letter]
-                q = delta[q][letter]
-                col[i] = q
-            states[:, k] = col
-            costs += cost
         verdicts = self.verdict(states)
         if self._margin_preds:
             num: dict[str, np.ndarray] = {}
-            for name in {s for p, _ in self._margin_preds for s in p.signals}:
+            for name in self._margin_signals:
                 num[name] = np.array([float(s[name]) for s in trace], dtype=np.float64)
-            margins = self.margin(num)
-            margins = np.broadcast_to(margins, (steps,)).copy()
+            margins = np.broadcast_to(self.margin(num), (steps,)).copy()
         else:
             margins = np.full(steps, np.inf)
         final = Verdict(int(self.final(states[-1:], truncated=truncated)[0]))
@@ -467,62 +517,12 @@ class Monitor:
                 PENDING unless every continuation satisfies / violates.
 
         Raises:
-            LtlsafeError: the trace is empty.
+            LtlsafeError: the trace is empty, or a signal is NaN (the message names the step).
             LabelError: a step lacks a label the formula reads (the message lists the labels
                 the trace has).
         """
-        steps = len(trace)
-        if steps == 0:
-            raise LtlsafeError("cannot check an empty trace: no verdict is defined on it")
-        bits = self._trace_letters(trace)
-        last = np.empty((1, self.n_automata), dtype=np.int32)
-        for k, t in enumerate(self._tables):
-            letters = self._letter(t, bits) if t.positions else np.zeros(steps, dtype=np.intp)
-            delta = t.auto.delta.tolist()
-            q = t.initial
-            for letter in letters.tolist():
-                q = delta[q][letter]
-            last[0, k] = q
-        return Verdict(int(self.final(last, truncated=truncated)[0]))
-
-
-@dataclass(frozen=True)
-class Robustness:
-    """Running robustness of a batch: per-step margin and its running min and max."""
-
-    current: np.ndarray
-    running_min: np.ndarray
-    running_max: np.ndarray
-
-
-class RobustnessTracker:
-    """Running min/max of :meth:`Monitor.margin`: the robustness of an enclosing ``G``/``F``.
-
-    Pure like the monitor: the state is a float64 ``(n, 2)`` array ``[min, max]`` that the
-    caller keeps. For ``G (min_dist >= 0.5)`` the running min is the episode's STL
-    robustness; for ``F (…)`` the running max.
-    """
-
-    def __init__(self, monitor: Monitor):
-        self.monitor = monitor
-
-    def reset(self, n: int) -> np.ndarray:
-        """Initial state ``[+inf, -inf]`` per environment."""
-        state = np.empty((int(n), 2), dtype=np.float64)
-        state[:, 0] = np.inf
-        state[:, 1] = -np.inf
-        return state
-
-    def step(
-        self, state: np.ndarray, labels: Mapping[str, object]
-    ) -> tuple[np.ndarray, Robustness]:
-        """Fold this step's margin in; returns the new state and the three arrays."""
-        m = self.monitor.margin(labels)
-        m = np.broadcast_to(m, (state.shape[0],))
-        new = np.empty_like(state)
-        new[:, 0] = np.fmin(state[:, 0], m)
-        new[:, 1] = np.fmax(state[:, 1], m)
-        return new, Robustness(m.copy(), new[:, 0].copy(), new[:, 1].copy())
+        states, _ = trace_states(self, trace)
+        return Verdict(int(self.final(states[-1:], truncated=truncated)[0]))
 
 
 @functools.lru_cache(maxsize=256)

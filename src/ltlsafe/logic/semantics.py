@@ -17,7 +17,10 @@ Conventions (trace ``w`` of length ``n >= 1``, positions ``0 … n-1``, evaluate
   as in Spot.
 * A predicate is evaluated on the signal values at the current step with IEEE-754 float64
   arithmetic: division by zero gives ``±inf`` (or ``nan`` for ``0/0``), and every comparison
-  with ``nan`` is false except ``!=``, exactly as numpy does in the vectorised monitor.
+  with such a computed ``nan`` is false except ``!=``, exactly as numpy does in the
+  vectorised monitor. A signal whose *value* is NaN is bad input (docs/logic.md): evaluating
+  a predicate on it raises :class:`LtlsafeError` naming the signal and the step, as the
+  monitor does.
 
 There is no verdict on an empty trace: :func:`evaluate` raises :class:`LtlsafeError`.
 """
@@ -29,6 +32,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from ltlsafe.errors import LabelError, LtlsafeError
+from ltlsafe.logic.predicates import nan_error
 from ltlsafe.logic.syntax import (
     And,
     Arith,
@@ -94,23 +98,64 @@ def eval_expr(expr: Expr, step: Mapping[str, Value], trace: Trace, i: int) -> fl
     if isinstance(expr, Num):
         return float(expr.value)
     if isinstance(expr, Signal):
-        return float(label_value(step, expr.name, trace, i))
+        value = float(label_value(step, expr.name, trace, i))
+        if value != value:
+            raise nan_error(expr.name, f"step {i}")
+        return value
     if isinstance(expr, Neg):
         return -eval_expr(expr.operand, step, trace, i)
     if isinstance(expr, Arith):
-        a = np.float64(eval_expr(expr.left, step, trace, i))
-        b = np.float64(eval_expr(expr.right, step, trace, i))
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            if expr.op == "+":
-                return float(a + b)
-            if expr.op == "-":
-                return float(a - b)
-            if expr.op == "*":
-                return float(a * b)
-            if expr.op == "/":
-                return float(a / b)
-        raise LtlsafeError(f"unknown arithmetic operator {expr.op!r}; allowed: + - * /")
+        # A flat chain `x + y + z + …` nests to the left: walk its spine in a loop, so that
+        # thousands of terms do not recurse (each right operand is shallow).
+        spine: list[Arith] = []
+        node: Expr = expr
+        while isinstance(node, Arith):
+            spine.append(node)
+            node = node.left
+        value = np.float64(eval_expr(node, step, trace, i))
+        for op_node in reversed(spine):
+            b = np.float64(eval_expr(op_node.right, step, trace, i))
+            value = np.float64(_arith(op_node.op, value, b))
+        return float(value)
     raise LtlsafeError(f"not an arithmetic expression: {expr!r}")
+
+
+def _arith(op: str, a: np.float64, b: np.float64) -> float:
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        if op == "+":
+            return float(a + b)
+        if op == "-":
+            return float(a - b)
+        if op == "*":
+            return float(a * b)
+        if op == "/":
+            return float(a / b)
+    raise LtlsafeError(f"unknown arithmetic operator {op!r}; allowed: + - * /")
+
+
+def _check_signals(f: Formula, trace: Trace) -> None:
+    """NaN in a signal the formula reads is bad input at *every* step, as in the monitor.
+
+    The evaluator itself is lazy (``G p`` stops at the first failing step), so without this
+    scan a NaN after that step would go unnoticed here and be refused by the monitor.
+    """
+    names: set[str] = set()
+    stack: list[object] = [f]
+    while stack:
+        g = stack.pop()
+        if isinstance(g, Signal):
+            names.add(g.name)
+        elif isinstance(g, (Atom, Const, Num)):
+            continue
+        elif isinstance(g, (Predicate, Arith)) or hasattr(g, "left"):
+            stack += [g.left, g.right]  # type: ignore[attr-defined]
+        else:
+            stack.append(g.operand)  # type: ignore[attr-defined]
+    for i, step in enumerate(trace):
+        for name in names:
+            value = step.get(name)
+            if isinstance(value, (float, np.floating)) and value != value:
+                raise nan_error(name, f"step {i}")
 
 
 def _compare(op: str, a: float, b: float) -> bool:
@@ -127,6 +172,18 @@ def _compare(op: str, a: float, b: float) -> bool:
     if op == "!=":
         return a != b
     raise LtlsafeError(f"unknown comparison {op!r}; allowed: < <= > >= == !=")
+
+
+def _chain(g: And | Or | Xor) -> list[Formula]:
+    """``a & b & c & …`` nests to the left: its operands, in order, without recursion."""
+    operands: list[Formula] = []
+    node: Formula = g
+    while type(node) is type(g):
+        operands.append(node.right)  # type: ignore[union-attr]
+        node = node.left  # type: ignore[union-attr]
+    operands.append(node)
+    operands.reverse()
+    return operands
 
 
 def evaluate(f: Formula, trace: Trace, i: int = 0) -> bool:
@@ -150,6 +207,7 @@ def evaluate(f: Formula, trace: Trace, i: int = 0) -> bool:
         raise LtlsafeError("cannot evaluate a formula on an empty trace: no verdict is defined")
     if not 0 <= i < n:
         raise LtlsafeError(f"position i={i} is outside the trace (allowed 0 … {n - 1})")
+    _check_signals(f, trace)
     memo: dict[tuple[int, int], bool] = {}
     keep: list[Formula] = []  # keeps ids in memo valid (formulas alive for the whole call)
 
@@ -186,12 +244,13 @@ def evaluate(f: Formula, trace: Trace, i: int = 0) -> bool:
             return _compare(g.op, a, b)
         if isinstance(g, Not):
             return not ev(g.operand, k)
-        if isinstance(g, And):
-            return ev(g.left, k) and ev(g.right, k)
-        if isinstance(g, Or):
-            return ev(g.left, k) or ev(g.right, k)
-        if isinstance(g, Xor):
-            return ev(g.left, k) != ev(g.right, k)
+        if isinstance(g, (And, Or, Xor)):
+            operands = _chain(g)
+            if isinstance(g, And):
+                return all(ev(h, k) for h in operands)
+            if isinstance(g, Or):
+                return any(ev(h, k) for h in operands)
+            return sum(ev(h, k) for h in operands) % 2 == 1
         if isinstance(g, Implies):
             return (not ev(g.left, k)) or ev(g.right, k)
         if isinstance(g, Iff):

@@ -74,6 +74,11 @@ def check_atoms(monitor: MonitorLike, label_names: Sequence[str], spec: str = ""
 class CostMonitor:
     """The monitor state of ``num_envs`` copies, stepped on batched labels.
 
+    With one copy and a monitor that has the plain-Python single-environment step
+    (:meth:`ltlsafe.logic.Monitor.step_one`), :meth:`step_one` advances it without numpy;
+    the state then lives in a tuple, and :attr:`state` builds the ``(1, n_automata)`` array
+    only when someone reads it.
+
     Args:
         monitor: A compiled spec (:func:`ltlsafe.logic.compile`).
         num_envs: Number of environment copies ``N``.
@@ -82,7 +87,30 @@ class CostMonitor:
     def __init__(self, monitor: MonitorLike, num_envs: int) -> None:
         self.monitor = monitor
         self.num_envs = int(num_envs)
-        self.state: np.ndarray = monitor.reset(self.num_envs)
+        self._step_one = getattr(monitor, "step_one", None) if self.num_envs == 1 else None
+        direct = getattr(monitor, "one_step_function", None)
+        if self._step_one is not None and callable(direct):
+            self._step_one = direct()  # the generated function itself: one call less per step
+        #: Whether :meth:`step_one` takes the plain-Python path (one copy, a capable monitor).
+        self.scalar = all(
+            callable(getattr(monitor, name, None))
+            for name in ("step_one", "reset_one", "final_one")
+        ) and callable(self._step_one)
+        self._array: np.ndarray | None = None
+        self._one: tuple[int, ...] | None = None
+        self.reset()
+
+    @property
+    def state(self) -> np.ndarray:
+        """``(N, n_automata)`` int32 automaton states."""
+        if self._array is None:
+            self._array = np.array([self._one], dtype=np.int32)
+        return self._array
+
+    @state.setter
+    def state(self, value: np.ndarray) -> None:
+        self._array = value
+        self._one = None
 
     @property
     def atoms(self) -> tuple[str, ...]:
@@ -96,11 +124,18 @@ class CostMonitor:
 
     def reset(self) -> None:
         """Reset every copy to the monitor's initial state."""
-        self.state = self.monitor.reset(self.num_envs)
+        if self.scalar:
+            self._one = self.monitor.reset_one()  # type: ignore[attr-defined]
+            self._array = None
+        else:
+            self.state = self.monitor.reset(self.num_envs)
 
     def reset_where(self, mask: np.ndarray) -> None:
         """Reset the copies where ``mask`` is true (their episodes ended)."""
         if mask.any():
+            if self.scalar:  # one copy, and it is masked
+                self.reset()
+                return
             fresh = self.monitor.reset(self.num_envs)
             self.state = np.where(mask[:, None], fresh, self.state)
 
@@ -116,6 +151,25 @@ class CostMonitor:
         """
         self.state, verdict, violations = self.monitor.step(self.state, labels)
         return violations.astype(np.float32), verdict
+
+    def step_one(self, labels: Mapping[str, Any]) -> tuple[int, int]:
+        """Advance the one copy on one step's labels (Python scalars); needs :attr:`scalar`.
+
+        Returns:
+            ``(violations, verdict)`` as ints — the same numbers :meth:`step` gives.
+        """
+        one = self._one
+        if one is None:
+            one = tuple(self.state[0].tolist())
+        self._one, verdict, violations = self._step_one(one, labels)  # type: ignore[misc]
+        self._array = None
+        return violations, verdict
+
+    def final_one(self, *, truncated: bool) -> int:
+        """The one copy's end-of-episode verdict (``Monitor.final_one``)."""
+        one = self._one if self._one is not None else tuple(self.state[0].tolist())
+        verdict: int = self.monitor.final_one(one, truncated=truncated)  # type: ignore[attr-defined]
+        return verdict
 
     def peek(self, labels: Mapping[str, np.ndarray], state: np.ndarray | None = None) -> np.ndarray:
         """The violations a step on ``labels`` would count, without changing the state.

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
@@ -85,6 +86,29 @@ class StepRecord:
         return self.terminated | self.truncated
 
 
+class OneStep(NamedTuple):
+    """One step of a single copy after the constraint (:meth:`ConstraintLayer.after_step_one`).
+
+    Attributes:
+        reward: The reward the learner gets (after penalty or λ).
+        cost: Violations newly counted this step.
+        verdict: Monitor verdict after the step (a :class:`~ltlsafe.logic.Verdict` int).
+        final_verdict: The end-of-episode verdict when the episode ended, else ``None``.
+        episode: The episode's totals (:data:`EPISODE_FIELDS`) when it ended, else ``None``.
+    """
+
+    reward: float
+    cost: float
+    verdict: int
+    final_verdict: int | None
+    episode: dict[str, float] | None
+
+
+def _one_step(fields: tuple[Any, ...]) -> OneStep:
+    """A :class:`OneStep` without NamedTuple's Python-level ``__new__`` (hot path)."""
+    return tuple.__new__(OneStep, fields)  # type: ignore[type-var,no-any-return]
+
+
 class ConstraintLayer:
     """An LTL constraint on ``N`` environment copies: monitor, cost, mode, episode totals.
 
@@ -131,7 +155,10 @@ class ConstraintLayer:
                 raise ConfigError("mode 'shield' needs the action space's sub-action counts (nvec)")
             self.shield = Shield(nvec, predict_labels, self.cost_monitor)
         self.product = ProductObservation(self.cost_monitor.n_states) if product_obs else None
-        self._totals = {name: np.zeros(n) for name in EPISODE_FIELDS}
+        # One (fields, N) array, so a reset is one assignment; the dict holds its rows.
+        self._totals_array = np.zeros((len(EPISODE_FIELDS), n))
+        self._totals = dict(zip(EPISODE_FIELDS, self._totals_array))
+        self._one_totals = [0.0] * len(EPISODE_FIELDS)  # after_step_one's, in field order
         #: Shield interventions and failures since the layer was made.
         self.total_interventions = 0
         self.total_failures = 0
@@ -235,6 +262,66 @@ class ConstraintLayer:
             episodes=self._finished(done, final),
         )
 
+    def after_step_one(
+        self,
+        reward: float,
+        terminated: bool,
+        truncated: bool,
+        labels: Mapping[str, Any],
+        intervened: bool = False,
+        failed: bool = False,
+    ) -> OneStep:
+        """:meth:`after_step` for a layer of one copy, on Python scalars (no numpy).
+
+        The same monitor step, shaping and final verdict as :meth:`after_step` with ``N = 1``
+        — the numbers are identical — at a fraction of the cost: what the single-environment
+        wrapper runs on every step. Use one of the two per layer (each keeps its own
+        episode totals).
+
+        Args:
+            reward: The environment reward.
+            terminated: The episode ended (a complete trace).
+            truncated: The episode was cut (counted only where not terminated).
+            labels: The step's labels, name → Python bool or number.
+            intervened: The shield replaced the proposed action.
+            failed: No safe action existed.
+
+        Returns:
+            The :class:`OneStep` of the step.
+        """
+        cm = self.cost_monitor
+        if cm.scalar:
+            violations, verdict = cm.step_one(labels)
+        else:  # a monitor without the plain-Python step: the batched one, on one copy
+            arrays = {k: np.asarray([v]) for k, v in labels.items()}
+            cost_a, verdict_a = cm.step(arrays)
+            violations, verdict = int(cost_a[0]), int(verdict_a[0])
+        cost = float(violations)
+        if self.penalty is not None:
+            shaped = reward - self.penalty.coefficient * cost
+        elif self.lagrangian is not None:
+            shaped = reward - self.lagrangian.value * cost
+        else:
+            shaped = reward
+        t = self._one_totals
+        t[0] += reward
+        t[1] += shaped
+        t[2] += 1.0
+        t[3] += cost
+        if intervened or failed:
+            t[4] += intervened
+            t[5] += failed
+        if not (terminated or truncated):
+            return _one_step((shaped, cost, verdict, None, None))
+        trunc = truncated and not terminated
+        if cm.scalar:
+            final = cm.final_one(truncated=trunc)
+        else:
+            final = int(cm.monitor.final(cm.state, truncated=trunc)[0])
+        episode = dict(zip(EPISODE_FIELDS, t))
+        episode["violated"] = float(final == Verdict.VIOLATED)
+        return _one_step((shaped, cost, verdict, final, episode))
+
     def _finished(self, done: np.ndarray, final: np.ndarray | None) -> dict[str, np.ndarray]:
         index = np.flatnonzero(done)
         out: dict[str, np.ndarray] = {name: v[index] for name, v in self._totals.items()}
@@ -246,11 +333,12 @@ class ConstraintLayer:
     def reset(self) -> None:
         """Start new episodes in every copy (monitor and episode totals)."""
         self.cost_monitor.reset()
-        for values in self._totals.values():
-            values[:] = 0.0
+        self._totals_array[:] = 0.0
+        self._one_totals = [0.0] * len(EPISODE_FIELDS)
 
     def reset_where(self, mask: np.ndarray) -> None:
         """Start new episodes in the copies where ``mask`` is true (after the environment's reset)."""
         self.cost_monitor.reset_where(mask)
-        for values in self._totals.values():
-            values[mask] = 0.0
+        self._totals_array[:, mask] = 0.0
+        if mask.any():
+            self._one_totals = [0.0] * len(EPISODE_FIELDS)

@@ -149,34 +149,46 @@ class LTLConstraint(gymnasium.Wrapper):  # type: ignore[type-arg]
         return self._observe(obs), info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Step with the constraint; see the module docstring for the info keys."""
-        executed = self.layer.filter_actions(np.asarray(action, dtype=np.int64).reshape(1, -1))
-        intervened, failed = bool(executed.intervened[0]), bool(executed.failed[0])
-        if intervened:
-            chosen = executed.actions[0]
-            action = int(chosen[0]) if self._discrete else chosen.astype(np.asarray(action).dtype)
+        """Step with the constraint; see the module docstring for the info keys.
+
+        The constraint's work is plain Python on the step's scalars (the layer's
+        :meth:`~ltlsafe.safety.layer.ConstraintLayer.after_step_one`); only the shield's
+        check of candidate actions uses arrays.
+        """
+        intervened = failed = False
+        layer = self.layer
+        if layer.shield is not None:
+            executed = self.layer.filter_actions(np.asarray(action, dtype=np.int64).reshape(1, -1))
+            intervened, failed = bool(executed.intervened[0]), bool(executed.failed[0])
+            if intervened:
+                chosen = executed.actions[0]
+                action = (
+                    int(chosen[0]) if self._discrete else chosen.astype(np.asarray(action).dtype)
+                )
         obs, reward, terminated, truncated, info = self.env.step(action)
-        labels = self.labelling(obs, action, info)
-        record = self.layer.after_step(
-            executed,
-            np.asarray([float(reward)]),
-            np.asarray([bool(terminated)]),
-            np.asarray([bool(truncated)]),
-            {k: np.asarray([v]) for k, v in labels.items()},
+        terminated, truncated = bool(terminated), bool(truncated)
+        one = layer.after_step_one(
+            float(reward),
+            terminated,
+            truncated,
+            self.labelling(obs, action, info),
+            intervened,
+            failed,
         )
-        cost = float(record.cost[0])
+        cost = one.cost
         self.episode_cost += cost
         info = dict(info)
         info["cost"] = cost
-        info["ltl"] = int(record.verdict[0])
-        if self.layer.shield is not None:
+        info["ltl"] = one.verdict
+        if layer.shield is not None:
             info["shield_intervened"] = intervened
             info["shield_failed"] = failed
-        if record.final_verdict is not None:
-            info["ltl_final"] = int(record.final_verdict[0])
+        if one.final_verdict is not None:
+            info["ltl_final"] = one.final_verdict
             info["episode_cost"] = self.episode_cost
-        observed = self._observe(obs)
-        return observed, float(record.reward[0]), bool(terminated), bool(truncated), info
+        if layer.product is not None:
+            obs = self._observe(obs)
+        return obs, one.reward, terminated, truncated, info
 
 
 def _sub_action_counts(space: spaces.Space[Any]) -> list[int]:

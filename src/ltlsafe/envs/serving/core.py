@@ -465,11 +465,13 @@ class ServingRobotsCore:
         """
         o = self.options
         a = np.asarray(actions)
-        if a.ndim == 2:
-            out = self.predict_labels(a[:, None, :])
-            return {k: v[:, 0] for k, v in out.items()}
+        if a.ndim == 2:  # one candidate per copy (the shield's first check): the step's path
+            return self._predict_one(self._check_actions(a, (self.num_envs,)))
         if a.ndim != 3:
             raise ActionError(f"actions must have shape (N, R) or (N, K, R), got {a.shape}")
+        if a.shape[1] == 1:
+            out = self._predict_one(self._check_actions(a[:, 0], (self.num_envs,)))
+            return {k: v[:, None] for k, v in out.items()}
         a = self._check_actions(a, (self.num_envs, a.shape[1]))
         n, r, m = self.num_envs, self.n_robots, len(DIRECTIONS)
         # Each robot has only m possible moves: evaluate those (N, m, R) once, then combine
@@ -477,7 +479,10 @@ class ServingRobotsCore:
         # arithmetic as in `step`, so the labels are identical (sqrt is monotone and min is
         # exact, so "nearest robot within range" equals "some robot within range").
         options = np.broadcast_to(np.arange(m)[None, :, None], (n, m, r))
-        opt_pos, opt_battery, _ = self._move(self.pos[:, None], self.battery[:, None], options)
+        # The battery at full (N, m, R) shape: `_move` masks the moves of empty batteries
+        # with it, and a (N, 1, R) mask would not index the (N, m, R) moves.
+        battery_nmr = np.broadcast_to(self.battery[:, None], (n, m, r))
+        opt_pos, opt_battery, _ = self._move(self.pos[:, None], battery_nmr, options)
         dx = opt_pos[..., 0, None] - self._sx  # (N, m, R, S)
         dy = opt_pos[..., 1, None] - self._sy
         dx *= dx
@@ -515,6 +520,32 @@ class ServingRobotsCore:
         }
         for i in range(self.n_robots):
             labels[f"battery_{i}"] = battery[..., i]
+        return labels
+
+    def _predict_one(self, a: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`predict_labels` for one joint action per copy, ``(N, R)`` → ``(N,)``.
+
+        The labels part of :meth:`step` on a copy of nothing: the same helpers
+        (``_move``, ``_pair_min``, ``_seat_gap``) on the same arrays in the same order, so
+        the floats are bit for bit those of the step (where the step takes the seat gaps as
+        the minimum of the robot-to-seat distances instead, that is the same number: sqrt is
+        monotone and correctly rounded). About R·S distances per copy
+        instead of the m·R·S of the general path, which the shield pays on every step.
+        """
+        o = self.options
+        new, battery, _ = self._move(self.pos, self.battery, a)
+        min_dist = self._pair_min(new)
+        served_mask = self.active & (self._seat_gap(new) <= o.service_range)
+        all_served = (self.issued >= o.quota) & ~(self.active & ~served_mask).any(axis=1)
+        labels: dict[str, np.ndarray] = {
+            "collision": min_dist < o.safety_distance,
+            "min_dist": min_dist,
+            "served": served_mask.sum(axis=1).astype(np.float64),
+            "all_served": all_served,
+            "done": all_served | (self.t + 1 >= o.max_steps),
+        }
+        for i in range(self.n_robots):
+            labels[f"battery_{i}"] = battery[:, i]
         return labels
 
     # --------------------------------------------------------------------- observations
