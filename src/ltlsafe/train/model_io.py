@@ -1,0 +1,120 @@
+"""Loading a run's ``model.zip`` (Stable-Baselines3 PPO), with one-line errors.
+
+``model.zip`` is Stable-Baselines3's format, and SB3 unpickles part of it (cloudpickle in
+the ``data`` member, ``torch.load`` for the weights): loading a model can run code stored
+in the file. Load only models you trained or got from a source you trust. This module is
+the one place ltlsafe loads a model; nothing else in the toolkit unpickles.
+
+A damaged file (empty, truncated by a full disk, another file under the name) and a model
+that does not fit the run's config (trained with another environment or ``product_obs``)
+are :class:`~ltlsafe.errors.ConfigError` naming the file, never a traceback from inside
+SB3 or torch.
+"""
+
+from __future__ import annotations
+
+import os
+import zipfile
+from pathlib import Path
+from typing import Any
+
+from ltlsafe.errors import ConfigError
+
+#: Members every SB3 model archive has (``save_to_zip_file``): the pickled attributes and
+#: the policy's weights.
+REQUIRED_MEMBERS = ("data", "policy.pth")
+
+TRUST_NOTE = (
+    "model.zip is Stable-Baselines3's format, which unpickles part of the file: load only "
+    "models you trained or got from a trusted source"
+)
+
+
+def check_model_file(path: str | os.PathLike[str]) -> Path:
+    """``path`` if it is a readable, undamaged SB3 model archive (nothing is unpickled).
+
+    Raises:
+        ConfigError: The file is missing, is not a zip archive (empty, truncated, another
+            file), lacks SB3's members, or fails its checksums.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"model: {str(p)!r} does not exist; train the run first")
+    hint = "; train the run again (or restore the file)"
+    try:
+        if not zipfile.is_zipfile(p):
+            raise ConfigError(
+                f"model: {str(p)!r} is not a Stable-Baselines3 model (not a zip archive: "
+                f"empty, truncated or another file){hint}"
+            )
+        with zipfile.ZipFile(p) as archive:
+            missing = [m for m in REQUIRED_MEMBERS if m not in archive.namelist()]
+            if missing:
+                raise ConfigError(
+                    f"model: {str(p)!r} is not a complete Stable-Baselines3 model (no "
+                    f"{', '.join(missing)} in the archive: truncated or another file){hint}"
+                )
+            bad = archive.testzip()  # CRC of every member: a truncated or altered archive
+    except (OSError, zipfile.BadZipFile, EOFError) as exc:
+        raise ConfigError(f"model: {str(p)!r} cannot be read ({exc}){hint}") from None
+    if bad is not None:
+        raise ConfigError(f"model: {str(p)!r} is damaged (bad checksum of {bad!r}){hint}")
+    return p
+
+
+def load_model(path: str | os.PathLike[str], *, env: Any = None) -> Any:
+    """Load a PPO model on the CPU, checked first; with ``env``, check that it fits.
+
+    Only load models from a trusted source (:data:`TRUST_NOTE`).
+
+    Args:
+        path: The ``model.zip``.
+        env: The environment the model will act in (anything with ``observation_space``
+            and ``action_space``, e.g. the run's ``ConstrainedVecEnv``); the model's
+            spaces must equal its spaces.
+
+    Returns:
+        The loaded ``stable_baselines3.PPO``.
+
+    Raises:
+        ConfigError: The file is damaged or not a PPO model (see
+            :func:`check_model_file`), SB3 cannot load it, or it does not fit ``env``.
+    """
+    p = check_model_file(path)
+    from stable_baselines3 import PPO
+
+    try:
+        model = PPO.load(p, device="cpu")
+    except Exception as exc:  # SB3/torch/pickle raise anything on a malformed archive
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise ConfigError(
+            f"model: {str(p)!r} cannot be loaded as a PPO model ({type(exc).__name__}: "
+            f"{reason[:200]})"
+        ) from None
+    if env is not None:
+        _check_fits(p, model, env)
+    return model
+
+
+def _check_fits(path: Path, model: Any, env: Any) -> None:
+    """The model's observation and action spaces must be the environment's."""
+    for what, ours, theirs in (
+        ("observations", model.observation_space, env.observation_space),
+        ("actions", model.action_space, env.action_space),
+    ):
+        if _describe(ours) != _describe(theirs):
+            raise ConfigError(
+                f"model: {str(path)!r} was trained on {what} {_describe(ours)}, but the run's "
+                f"config.json gives {_describe(theirs)} (are model.zip and config.json from "
+                f"the same run?)"
+            )
+
+
+def _describe(space: Any) -> str:
+    """A space by its kind and size (what a model's input and output layers depend on)."""
+    kind = type(space).__name__
+    if hasattr(space, "nvec"):
+        return f"{kind}{list(map(int, space.nvec.reshape(-1)))}"
+    if kind == "Discrete":
+        return f"{kind}({int(space.n)})"
+    return f"{kind}{tuple(space.shape)}"
