@@ -86,6 +86,13 @@ def _engine_args(parser: argparse.ArgumentParser) -> None:
         help="cell function 'module:function' (default: the real train→evaluate→verify)",
     )
     parser.add_argument(
+        "--cell-timeout",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="stop a cell that runs longer and record it as failed (a resume retries it)",
+    )
+    parser.add_argument(
         "--no-display", action="store_true", help="no live display (one line per cell)"
     )
 
@@ -107,6 +114,7 @@ def _sweep(args: argparse.Namespace) -> int:
         resume=args.resume,
         cell_fn=args.cell,
         display="lines" if args.no_display else True,
+        cell_timeout=args.cell_timeout,
     )
     print(
         f"sweep {spec.experiment}: {summary.count('ok')} ok, {summary.count('failed')} failed, "
@@ -134,6 +142,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         resume=args.resume,
         cell_fn=args.cell,
         display="lines" if args.no_display else True,
+        cell_timeout=args.cell_timeout,
     )
     print(result.describe())
     return 1 if result.failed else 0

@@ -8,7 +8,9 @@ cell (docs/report.md).
 
 Misbehaviour for tests is switched on per run id by a file ``fake_control.json`` in the
 sweep directory (not in the cell config, so a resumed sweep sees the same cells):
-``{"fail": [ids], "kill": [ids], "interrupt": [ids], "hang": [ids], "kill_once": [ids]}``.
+``{"fail": [ids], "kill": [ids], "interrupt": [ids], "hang": [ids], "kill_once": [ids],
+"hang_unstoppable": [ids]}`` (the last hangs with ``SIGALRM`` ignored, as a cell stuck in C
+code, which ``--cell-timeout``'s alarm cannot reach).
 Every call appends its run id to ``fake_calls.log`` there.
 """
 
@@ -26,6 +28,7 @@ import numpy as np
 
 from ltlsafe.atomic import write_json, write_text
 from ltlsafe.experiments.grid import Cell
+from ltlsafe.train.config import TrainConfig
 
 
 def noop_cell(cell: Cell, run_dir: Path) -> dict[str, Any]:
@@ -53,6 +56,10 @@ def fake_cell(cell: Cell, run_dir: Path) -> dict[str, Any]:
     if cell.run_id in control.get("hang", []):
         while True:
             time.sleep(0.1)
+    if cell.run_id in control.get("hang_unstoppable", []):
+        signal.signal(signal.SIGALRM, signal.SIG_IGN)
+        while True:
+            time.sleep(0.1)
     return synthetic_metrics(cell, run_dir)
 
 
@@ -61,9 +68,15 @@ def synthetic_metrics(cell: Cell, run_dir: Path) -> dict[str, Any]:
     config = cell.config()
     key = json.dumps(cell.overrides, sort_keys=True, default=str).encode()
     rng = np.random.default_rng(zlib.crc32(key))
-    ts = float(cell.nominal.get("total_timesteps", config.get("total_timesteps", 50_000)))
-    lr = float(config.get("learning_rate", 3e-4))
-    mode = str(config.get("mode", "none"))
+    # Unset keys take the training defaults, as the real cell's runs do (results.csv says so).
+    defaults = TrainConfig().to_dict()
+    ts = float(
+        cell.nominal.get(
+            "total_timesteps", config.get("total_timesteps", defaults["total_timesteps"])
+        )
+    )
+    lr = float(config.get("learning_rate", defaults["learning_rate"]))
+    mode = str(config.get("mode", defaults["mode"]))
     skill = min(1.0, ts / 100_000) * (1.0 - abs(np.log10(lr / 6e-4)) * 0.3)
     constrained = mode != "none"
     episodes = int(cell.evaluate.get("episodes", 20))

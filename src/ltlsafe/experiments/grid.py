@@ -180,6 +180,10 @@ def load_sweep(path: str | os.PathLike[str], *, quick: bool = False) -> SweepSpe
         raise ConfigError(f"sweep config {str(file)!r} does not exist")
     try:
         data = yaml.safe_load(file.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"sweep config {str(file)!r} cannot be read: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"sweep config {str(file)!r} is not a text file (YAML)") from None
     except yaml.YAMLError as exc:
         raise ConfigError(f"sweep config {str(file)!r} is not valid YAML: {exc}") from exc
     if not isinstance(data, dict):

@@ -91,6 +91,7 @@ def reproduce(
     cell_fn: str = DEFAULT_CELL_FN,
     display: bool | str = True,
     media: bool = True,
+    cell_timeout: float | None = None,
 ) -> ReproduceResult:
     """Sweep the experiment's grid and build its report.
 
@@ -99,7 +100,8 @@ def reproduce(
         out: Output directory; default ``runs/<experiment>`` (``-quick`` appended).
         quick: Use the sweep file's ``quick`` budget.
         config: Another sweep YAML instead of the shipped one.
-        engine, workers, address, resume, cell_fn, display: As :func:`run_sweep`.
+        engine, workers, address, resume, cell_fn, display, cell_timeout: As
+            :func:`run_sweep`.
         media: Render the environment picture and the episode GIF.
     """
     from ltlsafe.report.html import build_report
@@ -117,6 +119,7 @@ def reproduce(
         resume=resume,
         cell_fn=cell_fn,
         display=display,
+        cell_timeout=cell_timeout,
     )
     sweep_s = time.perf_counter() - started
     timing = {

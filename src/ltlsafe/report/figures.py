@@ -518,12 +518,15 @@ def environment_media(
 def _run_config(best: dict[str, Any], sweep_dir: Path) -> dict[str, Any]:
     import json
 
+    from ltlsafe.errors import ConfigError
+    from ltlsafe.rundir import check_run_id
+
     chosen = best.get("best") or {}
-    path = sweep_dir / "runs" / str(chosen.get("run_id", "")) / "config.json"
     try:
+        path = sweep_dir / "runs" / check_run_id(chosen.get("run_id")) / "config.json"
         data = json.loads(path.read_text(encoding="utf-8"))
         return data if isinstance(data, dict) else {}
-    except (OSError, ValueError):
+    except (OSError, ValueError, ConfigError):
         return {}
 
 
@@ -532,9 +535,9 @@ def _policy(best: dict[str, Any], config: dict[str, Any], env: Any) -> tuple[Any
     model_path = Path(str(chosen.get("model", "")))
     if chosen and model_path.is_file() and not config.get("product_obs"):
         try:
-            from stable_baselines3 import PPO
+            from ltlsafe.train.model_io import load_model
 
-            model = PPO.load(str(model_path), device="cpu")
+            model = load_model(model_path, env=env)
             return (
                 lambda o: model.predict(o, deterministic=True)[0]
             ), f"the selected model {chosen['run_id']}"

@@ -22,7 +22,7 @@ from ltlsafe.atomic import write_json, write_text
 from ltlsafe.errors import ConfigError
 from ltlsafe.report.claims import Claim, check_claims, claims_table
 from ltlsafe.report.figures import Figure, build_figures, safety_quantity
-from ltlsafe.report.results import collect, write_results_csv
+from ltlsafe.report.results import collect, damaged_files, write_results_csv
 from ltlsafe.report.select import SelectionRule, candidates, select_best
 from ltlsafe.report.tables import Table, build_tables, fmt, runs_table, tables_markdown
 
@@ -53,13 +53,22 @@ def build_report(
             ``safety_metric``, ``threshold``, ``reward_metric``, ``min_completion``).
 
     Raises:
-        ConfigError: ``sweep_dir`` has no ``runs/`` folder.
+        ConfigError: ``sweep_dir`` has no ``runs/`` folder, a run's ``cell.json`` or
+            ``result.json`` is damaged (named; a resume redoes the run), or a selection
+            setting is out of range.
     """
     root = Path(sweep_dir)
     if not (root / "runs").is_dir():
         raise ConfigError(
             f"{str(root)!r} is not a sweep directory (it has no runs/ folder); "
             f"give the --out of `ltlsafe sweep` or `ltlsafe reproduce`"
+        )
+    damaged = damaged_files(root)
+    if damaged:
+        more = f" (and {len(damaged) - 1} more)" if len(damaged) > 1 else ""
+        raise ConfigError(
+            f"{damaged[0]}{more}; run the sweep again with --resume to redo the run, then "
+            f"build the report"
         )
     results_path = write_results_csv(root)
     df = collect(root)

@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from ltlsafe.atomic import atomic_path
+from ltlsafe.rundir import check_run_id
 
 BOOK_COLUMNS = ["run_id", "experiment", "block", "status", "error", "elapsed_s"]
 CONFIG_ORDER = ["mode", "total_timesteps", "learning_rate", "seed"]
@@ -35,35 +36,111 @@ QUANTITIES = ("steps", "collisions", "violations", "battery", "radiation", "p_sa
 
 
 def read_run(run_dir: Path) -> dict[str, Any] | None:
-    """One row for a run directory, or ``None`` when it has no ``cell.json`` yet."""
-    try:
-        cell = json.loads((run_dir / "cell.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    """One row for a run directory, or ``None`` when it has no ``cell.json`` yet.
+
+    The row's ``run_id`` is the folder's name (what every path is built from). A
+    ``cell.json`` or ``result.json`` that cannot be read back (not JSON, not an object, or
+    naming another run) keeps the run in the table as ``incomplete``, the reason in
+    ``error``, which is also how a resumed sweep treats it (it redoes the cell). Config
+    columns the cell did not set (``learning_rate`` in a block that leaves it out) hold
+    the value the run used: the sweep's base config, else the training default.
+    """
+    cell_path = run_dir / "cell.json"
+    if not cell_path.exists():
         return None
-    try:
-        result = json.loads((run_dir / "result.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        result = {"status": "incomplete", "error": "", "elapsed_s": float("nan"), "metrics": {}}
-    status = result.get("status", "incomplete")
+    row: dict[str, Any] = {
+        "run_id": run_dir.name,
+        "experiment": "",
+        "block": "",
+        "status": "incomplete",
+        "error": "",
+        "elapsed_s": float("nan"),
+    }
+    cell = read_object(cell_path)
+    if cell is None:
+        return {**row, "error": "cell.json cannot be read (damaged); a resume redoes this run"}
+    if cell.get("run_id", run_dir.name) != run_dir.name:
+        return {**row, "error": f"cell.json names run {cell.get('run_id')!r}, not its folder"}
+    result_path = run_dir / "result.json"
+    result = read_object(result_path)
+    if result is None:
+        damaged = result_path.exists()
+        result = {"status": "incomplete", "metrics": {}}
+        if damaged:
+            result["error"] = "result.json cannot be read (damaged); a resume redoes this run"
+    status = str(result.get("status", "incomplete"))
     if status == "ok" and not (run_dir / "DONE").is_file():
         status = "incomplete"
-    row: dict[str, Any] = {
-        "run_id": cell.get("run_id", run_dir.name),
-        "experiment": cell.get("experiment", ""),
-        "block": cell.get("block", ""),
-        "status": status,
-        "error": result.get("error", ""),
-        "elapsed_s": result.get("elapsed_s", float("nan")),
-    }
-    for key, value in (cell.get("overrides") or {}).items():
+    row.update(
+        experiment=cell.get("experiment", ""),
+        block=cell.get("block", ""),
+        status=status,
+        error=result.get("error", ""),
+        elapsed_s=result.get("elapsed_s", float("nan")),
+    )
+    overrides = _dict(cell.get("overrides"))
+    row.update(_config_defaults(cell.get("base"), overrides))
+    for key, value in overrides.items():
         row[key] = value
-    for key, value in (cell.get("nominal") or {}).items():
+    for key, value in _dict(cell.get("nominal")).items():
         row[f"nominal_{key}"] = value  # the paper config a quick (scaled) cell stands for
-    for key, value in (result.get("metrics") or {}).items():
+    for key, value in _dict(result.get("metrics")).items():
         if isinstance(value, (list, dict)):
             continue
         row[key] = _number(value)
     return row
+
+
+def damaged_files(sweep_dir: str | os.PathLike[str]) -> list[str]:
+    """Why each damaged run file of a sweep cannot be used, one line each (``[]`` if none).
+
+    Damaged: a ``cell.json`` or ``result.json`` that exists but is not a JSON object, or a
+    ``cell.json`` naming another run than its folder (a run id must not lead elsewhere).
+    """
+    runs = Path(sweep_dir) / "runs"
+    problems: list[str] = []
+    for run_dir in sorted(p for p in runs.iterdir() if p.is_dir()) if runs.is_dir() else []:
+        for name in ("cell.json", "result.json"):
+            path = run_dir / name
+            data = read_object(path)
+            if path.exists() and data is None:
+                problems.append(f"{str(path)!r} cannot be read (not a JSON object)")
+            elif name == "cell.json" and data and data.get("run_id", run_dir.name) != run_dir.name:
+                problems.append(f"{str(path)!r} names run {data.get('run_id')!r}, not its folder")
+    return problems
+
+
+def read_object(path: Path) -> dict[str, Any] | None:
+    """The JSON object in ``path``; ``None`` if it is missing, unreadable or not an object."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):  # UnicodeDecodeError and JSONDecodeError are ValueErrors
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def _dict(value: Any) -> dict[str, Any]:
+    return value if isinstance(value, dict) else {}
+
+
+def _config_defaults(base: Any, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The :data:`CONFIG_ORDER` values a cell did not override: from the sweep's base
+    config, else :class:`~ltlsafe.train.config.TrainConfig`'s defaults (what the real cell
+    trains with). Without them one block's runs would get ``NaN`` where another's have a
+    number, and a NaN config matches no config."""
+    from ltlsafe.train.config import TrainConfig
+
+    defaults = TrainConfig().to_dict()
+    base = _dict(base)
+    out: dict[str, Any] = {}
+    for key in CONFIG_ORDER:
+        if key in overrides:
+            continue
+        if key in base:
+            out[key] = base[key]
+        elif key in defaults:
+            out[key] = defaults[key]
+    return out
 
 
 def collect(sweep_dir: str | os.PathLike[str]) -> pd.DataFrame:
@@ -96,13 +173,15 @@ def write_results_csv(sweep_dir: str | os.PathLike[str]) -> Path:
 
 def episode_rewards(sweep_dir: str | os.PathLike[str], run_id: str) -> np.ndarray:
     """Per-episode evaluation rewards of a run (empty when the cell did not record them)."""
-    path = Path(sweep_dir) / "runs" / run_id / "result.json"
-    try:
-        metrics = json.loads(path.read_text(encoding="utf-8")).get("metrics", {})
-    except (OSError, ValueError):
+    path = Path(sweep_dir) / "runs" / check_run_id(run_id) / "result.json"
+    metrics = _dict((read_object(path) or {}).get("metrics"))
+    values = metrics.get("episode_rewards")
+    if not isinstance(values, list):
         return np.zeros(0)
-    values = metrics.get("episode_rewards") or []
-    return np.asarray([_number(v) for v in values], dtype=float)
+    numbers = [_number(v) for v in values]
+    return np.asarray(
+        [float(v) if isinstance(v, (int, float)) else float("nan") for v in numbers], dtype=float
+    )
 
 
 def metric(row: pd.Series | dict[str, Any], quantity: str) -> float:

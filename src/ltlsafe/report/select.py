@@ -27,7 +27,8 @@ import numpy as np
 import pandas as pd
 
 from ltlsafe.errors import ConfigError
-from ltlsafe.report.results import metric, metric_source
+from ltlsafe.report.results import BACKEND_ORDER, QUANTITIES, metric, metric_source
+from ltlsafe.rundir import check_run_id
 
 RULE_TEXT = (
     "Among the Pareto-optimal runs (reward vs {safety}, no other run has both a higher-or-equal "
@@ -59,25 +60,27 @@ class SelectionRule:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None, *, default_safety: str) -> SelectionRule:
-        """Build from a sweep file's ``select`` section.
+        """Build from a sweep file's ``select`` section (or the ``report`` options).
 
         Raises:
-            ConfigError: A non-numeric threshold.
+            ConfigError: A threshold that is not a number (NaN included) or a minimum
+                completion outside [0, 1]. (The safety metric is checked against the results
+                table by :func:`candidates`.)
         """
         data = data or {}
-        threshold = data.get("threshold", math.inf)
-        try:
-            threshold = float(threshold)
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(f"select.threshold must be a number, got {threshold!r}") from exc
-        try:
-            min_completion = float(data.get("min_completion", 0.0))
-        except (TypeError, ValueError) as exc:
+        threshold = _number("threshold", data.get("threshold", math.inf), "a number")
+        if math.isnan(threshold):
+            raise ConfigError("select.threshold must be a number (or inf), got nan")
+        min_completion = _number(
+            "min_completion", data.get("min_completion", 0.0), "a number in [0, 1]"
+        )
+        if not 0.0 <= min_completion <= 1.0:
             raise ConfigError(
-                f"select.min_completion must be a number in [0, 1], got {data.get('min_completion')!r}"
-            ) from exc
+                f"select.min_completion must be a completion rate in [0, 1], got {min_completion:g}"
+            )
+        safety = str(data.get("safety_metric") or default_safety)
         return cls(
-            safety_metric=str(data.get("safety_metric") or default_safety),
+            safety_metric=safety,
             threshold=threshold,
             reward_metric=str(data.get("reward_metric") or "reward_mean"),
             min_completion=min_completion,
@@ -96,6 +99,13 @@ class SelectionRule:
         return text
 
 
+def _number(name: str, value: Any, what: str) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"select.{name} must be {what}, got {value!r}") from None
+
+
 def pareto_mask(reward: np.ndarray, safety: np.ndarray) -> np.ndarray:
     """Boolean mask of the Pareto-optimal points (maximise reward, minimise safety)."""
     reward = np.asarray(reward, dtype=float)
@@ -110,6 +120,19 @@ def pareto_mask(reward: np.ndarray, safety: np.ndarray) -> np.ndarray:
     return mask
 
 
+def safety_quantities(columns: Any) -> list[str]:
+    """The quantities :func:`~ltlsafe.report.results.metric` can read from these columns
+    (``dtmc_<backend>_<q>`` or ``<q>_mean``), the usual ones first."""
+    found: set[str] = set()
+    for column in map(str, columns):
+        for backend in BACKEND_ORDER:
+            if column.startswith(f"dtmc_{backend}_"):
+                found.add(column[len(f"dtmc_{backend}_") :])
+        if column.endswith("_mean"):
+            found.add(column[: -len("_mean")])
+    return [q for q in QUANTITIES if q in found] + sorted(found - set(QUANTITIES))
+
+
 def candidates(df: pd.DataFrame, rule: SelectionRule) -> pd.DataFrame:
     """The candidate runs with columns ``reward``, ``safety``, ``safety_source``, ``pareto``."""
     ok = df[df["status"] == "ok"].copy() if "status" in df.columns else df.copy()
@@ -119,6 +142,12 @@ def candidates(df: pd.DataFrame, rule: SelectionRule) -> pd.DataFrame:
         raise ConfigError(
             f"select.reward_metric {rule.reward_metric!r} is not a results column; "
             f"columns: {', '.join(map(str, ok.columns))}"
+        )
+    available = safety_quantities(ok.columns)
+    if rule.safety_metric not in available:
+        raise ConfigError(
+            f"select.safety_metric {rule.safety_metric!r} is not a quantity of these results; "
+            f"known: {', '.join(available) or 'none'}"
         )
     ok["reward"] = pd.to_numeric(ok[rule.reward_metric], errors="coerce")
     ok["safety"] = [metric(r, rule.safety_metric) for _, r in ok.iterrows()]
@@ -162,7 +191,8 @@ def select_best(
     if table.empty:
         return out
     front = table[table["pareto"]].copy()
-    front["_ts"] = pd.to_numeric(front.get("total_timesteps", 0), errors="coerce").fillna(0)
+    timesteps = pd.Series(front.get("total_timesteps", 0), index=front.index)
+    front["_ts"] = pd.to_numeric(timesteps, errors="coerce").fillna(0)
     out["pareto_front"] = [
         _describe(r, sweep_dir) for _, r in front.sort_values(["safety", "reward"]).iterrows()
     ]
@@ -190,7 +220,12 @@ def _describe(row: pd.Series, sweep_dir: str | Path | None) -> dict[str, Any]:
     entry["safety"] = float(row["safety"])
     entry["safety_source"] = str(row["safety_source"])
     if sweep_dir is not None:
-        entry["run_dir"] = str(Path(sweep_dir) / "runs" / str(row["run_id"]))
-        model = Path(entry["run_dir"]) / "model.zip"
-        entry["model"] = str(model) if model.is_file() else None
+        runs = Path(sweep_dir) / "runs"
+        run_dir = runs / check_run_id(entry["run_id"])
+        entry["run_dir"] = str(run_dir)
+        model = run_dir / "model.zip"
+        # Only a model inside this sweep: a symlinked folder must not lead best.json (and the
+        # report, which loads the model) elsewhere.
+        inside = model.resolve().is_relative_to(runs.resolve())
+        entry["model"] = str(model) if inside and model.is_file() else None
     return entry

@@ -94,8 +94,11 @@ def configs(df: pd.DataFrame) -> list[tuple[Any, Any]]:
     ok = _ok(df)
     if ok.empty or "total_timesteps" not in ok.columns or "learning_rate" not in ok.columns:
         return []
-    pairs = {(int(r["total_timesteps"]), float(r["learning_rate"])) for _, r in ok.iterrows()}
-    return sorted(pairs)
+    ts = pd.to_numeric(ok["total_timesteps"], errors="coerce").to_numpy(float)
+    lr = pd.to_numeric(ok["learning_rate"], errors="coerce").to_numpy(float)
+    # A row without a number in either is no config (NaN would match no row, not even its own).
+    finite = np.isfinite(ts) & np.isfinite(lr)
+    return sorted({(int(t), float(r)) for t, r in zip(ts[finite], lr[finite])})
 
 
 def config_label(df: pd.DataFrame, ts: int, lr: float) -> str:

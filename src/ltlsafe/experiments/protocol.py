@@ -1,0 +1,209 @@
+"""The run-directory protocol of one sweep cell, the same for every engine.
+
+A cell's folder (``OUT/runs/<run-id>/``) gets ``cell.json`` first, then whatever the cell
+function writes, then ``result.json`` (status and metrics) and ``DONE`` last; a failed cell
+gets ``error.txt`` and a failed ``result.json``, and no ``DONE``. :func:`cell_state` is the
+one judge of whether a cell is finished: only a folder whose ``DONE``, ``cell.json`` and
+``result.json`` are all present and readable counts, so a damaged file makes the cell
+unfinished and a resume redoes it, never skips it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import importlib
+import json
+import os
+import shutil
+import signal
+import threading
+import time
+import traceback
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ltlsafe.atomic import write_json, write_text
+from ltlsafe.errors import ConfigError
+from ltlsafe.experiments.grid import Cell
+
+CellFn = Callable[[Cell, Path], Mapping[str, Any]]
+
+
+@dataclass
+class CellOutcome:
+    """What one cell produced, as the driver sees it.
+
+    Attributes:
+        run_id: The cell's run id.
+        status: ``"ok"``, ``"failed"`` or ``"skipped"`` (already complete on resume).
+        elapsed_s: Wall time of the cell function (0 for skipped cells).
+        error: One-line error for failed cells.
+    """
+
+    run_id: str
+    status: str
+    elapsed_s: float = 0.0
+    error: str = ""
+
+
+class CellTimeout(Exception):
+    """The cell ran longer than ``--cell-timeout`` (raised inside the cell by an alarm)."""
+
+
+def resolve_cell_fn(path: str) -> CellFn:
+    """Import ``"package.module:function"``.
+
+    Raises:
+        ConfigError: The string is malformed or names nothing importable.
+    """
+    module_name, sep, attr = path.partition(":")
+    if not sep or not module_name or not attr:
+        raise ConfigError(f"cell function {path!r} must look like 'package.module:function'")
+    try:
+        module = importlib.import_module(module_name)
+        fn = getattr(module, attr)
+    except (ImportError, AttributeError) as exc:
+        raise ConfigError(f"cell function {path!r} cannot be imported: {exc}") from exc
+    if not callable(fn):
+        raise ConfigError(f"cell function {path!r} is not callable")
+    return fn  # type: ignore[no-any-return]
+
+
+def read_object(path: Path) -> dict[str, Any] | None:
+    """The JSON object in ``path``, or ``None`` when it is missing, unreadable or not an object."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):  # UnicodeDecodeError and JSONDecodeError are ValueErrors
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def cell_state(cell: Cell, run_dir: Path) -> str:
+    """Where ``cell`` stands in ``run_dir``.
+
+    Returns:
+        ``"missing"`` (no folder), ``"complete"`` (``DONE``, a readable ``cell.json`` equal
+        to ``cell`` and a readable ``result.json`` with status ``ok``), ``"different"``
+        (complete, but made from another cell config) or ``"incomplete"`` (anything
+        else: interrupted, failed, or a file that cannot be read back).
+    """
+    if not run_dir.exists():
+        return "missing"
+    if not is_complete(run_dir):
+        return "incomplete"
+    recorded = read_object(run_dir / "cell.json")
+    result = read_object(run_dir / "result.json")
+    if recorded is None or result is None or result.get("status") != "ok":
+        return "incomplete"
+    return "complete" if _canonical(recorded) == _canonical(cell.to_dict()) else "different"
+
+
+def is_complete(run_dir: Path) -> bool:
+    """``DONE`` exists (written last); :func:`cell_state` also checks the other files."""
+    return (run_dir / "DONE").is_file()
+
+
+def execute_cell(
+    cell_fn: str, cell_data: Mapping[str, Any], run_dir: str, timeout: float | None = None
+) -> CellOutcome:
+    """Run one cell inside a worker (local pool or Ray) with the run-directory protocol.
+
+    Deletes a partial directory left by an earlier attempt, writes ``cell.json``, calls the
+    cell function, then writes ``result.json`` and ``DONE`` (or ``error.txt`` and a failed
+    ``result.json`` when the function raises an ``Exception`` or runs past ``timeout``
+    seconds). ``KeyboardInterrupt`` and ``SystemExit`` propagate, leaving the directory
+    incomplete, so a resume redoes the cell.
+    """
+    cell = Cell.from_dict(cell_data)
+    path = Path(run_dir)
+    if path.exists():
+        shutil.rmtree(path)  # a partial run from an interrupted attempt: never trust it
+    path.mkdir(parents=True)
+    write_json(path / "cell.json", cell.to_dict())
+    # Which process runs the cell: when a worker dies, the driver charges the retry to the
+    # cell whose worker died, not to the innocent cells the broken pool took down with it.
+    write_text(path / "worker.pid", f"{os.getpid()}\n")
+    start = time.perf_counter()
+    try:
+        with _alarm(timeout):
+            fn = resolve_cell_fn(cell_fn)
+            metrics = dict(fn(cell, path))
+    except Exception as exc:
+        elapsed = time.perf_counter() - start
+        message = f"{type(exc).__name__}: {exc}"
+        if isinstance(exc, CellTimeout):
+            message = str(exc)
+        write_text(path / "error.txt", traceback.format_exc())
+        write_json(path / "result.json", result_record(cell, "failed", elapsed, {}, message))
+        return CellOutcome(cell.run_id, "failed", elapsed, message)
+    elapsed = time.perf_counter() - start
+    write_json(path / "result.json", result_record(cell, "ok", elapsed, metrics, ""))
+    write_text(path / "DONE", _now() + "\n")
+    return CellOutcome(cell.run_id, "ok", elapsed, "")
+
+
+def timeout_message(timeout: float) -> str:
+    """The error recorded for a cell that ran too long."""
+    return f"cell timed out after {timeout:g} s (--cell-timeout)"
+
+
+@contextlib.contextmanager
+def _alarm(timeout: float | None) -> Iterator[None]:
+    """Raise :class:`CellTimeout` in the cell after ``timeout`` seconds (where signals allow).
+
+    An alarm stops a cell that runs Python code; one stuck inside a C call returns to
+    Python too late, and the driver's own deadline (a little later) kills its worker.
+    """
+    usable = (
+        timeout is not None
+        and hasattr(signal, "setitimer")
+        and threading.current_thread() is threading.main_thread()
+    )
+    if not usable:
+        yield
+        return
+    assert timeout is not None  # narrowed above
+
+    def fire(signum: int, frame: object) -> None:
+        raise CellTimeout(timeout_message(timeout))
+
+    previous = signal.signal(signal.SIGALRM, fire)
+    signal.setitimer(signal.ITIMER_REAL, timeout)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def record_failure(cell: Cell, run_dir: Path, message: str) -> CellOutcome:
+    """Record a failure the worker could not write itself (it died or timed out)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_text(run_dir / "error.txt", message + "\n")
+    write_json(run_dir / "result.json", result_record(cell, "failed", 0.0, {}, message))
+    return CellOutcome(cell.run_id, "failed", 0.0, message)
+
+
+def result_record(
+    cell: Cell, status: str, elapsed: float, metrics: Mapping[str, Any], error: str
+) -> dict[str, Any]:
+    """The content of ``result.json``."""
+    return {
+        "run_id": cell.run_id,
+        "status": status,
+        "error": error,
+        "elapsed_s": elapsed,
+        "finished": _now(),
+        "metrics": dict(metrics),
+    }
+
+
+def _canonical(data: Any) -> str:
+    return json.dumps(json.loads(json.dumps(data, default=str)), sort_keys=True)
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")

@@ -1,0 +1,157 @@
+"""The Ray engine: sweep cells as Ray tasks, on a cluster or a local Ray instance.
+
+The address follows Ray's conventions (``--address``, else ``RAY_ADDRESS``, else a new
+local instance). ``ray.init`` retries an unreachable address for minutes, so the address
+is tried first with a plain TCP connection and refused at once with a one-line error.
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import socket
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from ltlsafe.errors import ConfigError
+from ltlsafe.experiments.grid import Cell
+from ltlsafe.experiments.pool import MAX_ATTEMPTS, deadline_grace, init_worker
+from ltlsafe.experiments.progress import SweepProgress
+from ltlsafe.experiments.protocol import CellOutcome, execute_cell, record_failure, timeout_message
+
+#: Seconds to wait for a TCP connection to the cluster's address.
+CONNECT_TIMEOUT_S = 5.0
+#: Ports Ray listens on when an address names none: the GCS (``host``) and the Ray client
+#: server (``ray://host``).
+DEFAULT_PORTS = {"": 6379, "ray://": 10001}
+
+
+def _ray_execute(
+    cell_fn: str, cell_data: Mapping[str, Any], run_dir: str, timeout: float | None = None
+) -> CellOutcome:
+    init_worker(ignore_sigint=False)
+    return execute_cell(cell_fn, cell_data, run_dir, timeout)
+
+
+def check_reachable(address: str) -> None:
+    """Refuse a cluster address nothing answers on (``auto``/``local`` are not checked).
+
+    Raises:
+        ConfigError: The address is malformed or no server accepts a connection there.
+    """
+    text = address.strip()
+    if text in ("auto", "local", ""):
+        return
+    scheme = "ray://" if text.startswith("ray://") else ""
+    rest = text[len(scheme) :]
+    host, sep, port_text = rest.rpartition(":")
+    if not sep:
+        host, port_text = rest, str(DEFAULT_PORTS[scheme])
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise ConfigError(f"--address {address!r}: expected HOST:PORT (e.g. head:6379)") from None
+    try:
+        with socket.create_connection((host.strip("[]"), port), timeout=CONNECT_TIMEOUT_S):
+            pass
+    except OSError as exc:
+        reason = exc.strerror or str(exc) or type(exc).__name__
+        raise ConfigError(
+            f"--address {address!r}: cannot reach a Ray cluster there ({reason}); start one "
+            f"with `ray start --head` or check the address"
+        ) from None
+
+
+def run_ray(
+    todo: Sequence[Cell],
+    runs: Path,
+    cell_fn: str,
+    workers: int | None,
+    address: str | None,
+    progress: SweepProgress,
+    timeout: float | None = None,
+) -> dict[str, CellOutcome]:
+    """Run ``todo`` as Ray tasks; the outcomes by run id."""
+    try:
+        import ray
+    except ImportError as exc:  # pragma: no cover - ray is in the default extras
+        raise ConfigError("--engine ray needs Ray: pip install 'ltlsafe[ray]'") from exc
+    results: dict[str, CellOutcome] = {}
+    if not todo:
+        return results
+    started_here = not ray.is_initialized()
+    if started_here:
+        target = address or os.environ.get("RAY_ADDRESS") or None
+        kwargs: dict[str, Any] = {
+            "include_dashboard": False,
+            "log_to_driver": False,
+            "runtime_env": {"env_vars": {"OMP_NUM_THREADS": "1"}},
+        }
+        if target is None:
+            kwargs["num_cpus"] = workers or os.cpu_count() or 1
+        else:
+            check_reachable(target)
+        try:
+            ray.init(address=target, **kwargs)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            message = " ".join(str(exc).split())[:300]
+            raise ConfigError(f"--address {target!r}: Ray cannot connect ({message})") from None
+    try:
+        _run_tasks(ray, todo, runs, cell_fn, workers, progress, timeout, results)
+    finally:
+        if started_here:
+            ray.shutdown()
+    return results
+
+
+def _run_tasks(
+    ray: Any,
+    todo: Sequence[Cell],
+    runs: Path,
+    cell_fn: str,
+    workers: int | None,
+    progress: SweepProgress,
+    timeout: float | None,
+    results: dict[str, CellOutcome],
+) -> None:
+    remote = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1)(_ray_execute)
+    refs: dict[Any, Cell] = {}
+    started: dict[Any, float] = {}
+    timed_out: set[Any] = set()
+    limit = None if timeout is None else timeout + deadline_grace(timeout)
+    try:
+        pending = collections.deque(todo)
+        parallel = workers or int(ray.available_resources().get("CPU", 1)) or 1
+        while pending or refs:
+            while pending and len(refs) < parallel:
+                cell = pending.popleft()
+                ref = remote.remote(cell_fn, cell.to_dict(), str(runs / cell.run_id), timeout)
+                refs[ref] = cell
+                started[ref] = time.monotonic()
+                progress.start(cell.run_id)
+            ready, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
+            progress.refresh()
+            if limit is not None:  # the alarm inside the task did not stop it: cancel it
+                for ref in refs:
+                    if ref not in timed_out and time.monotonic() - started[ref] > limit:
+                        timed_out.add(ref)
+                        ray.cancel(ref, force=True)
+            for ref in ready:
+                cell = refs.pop(ref)
+                try:
+                    outcome = ray.get(ref)
+                except Exception as exc:  # the worker died or Ray failed the task
+                    why = (
+                        timeout_message(timeout)
+                        if ref in timed_out and timeout is not None
+                        else f"Ray task failed: {exc}"
+                    )
+                    outcome = record_failure(cell, runs / cell.run_id, why)
+                results[cell.run_id] = outcome
+                progress.finish(outcome)
+    except BaseException:
+        for ref in refs:
+            ray.cancel(ref, force=True)
+        raise
