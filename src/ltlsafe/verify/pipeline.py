@@ -375,16 +375,34 @@ def _properties(
     mc_keys = {p.name: p.mc for p in named}
     for i, text in enumerate(extra, start=1):
         parse_property(text)  # a user's typo is an error, not a silent skip
-        props[f"prop{i}"] = text
-        mc_keys[f"prop{i}"] = None
+        props[f"{_USER_PROPERTY}{i}"] = text
+        mc_keys[f"{_USER_PROPERTY}{i}"] = None
     return props, mc_keys
+
+
+#: Name prefix of the properties given with ``--prop`` (``prop1``, ``prop2``, …).
+_USER_PROPERTY = "prop"
+
+
+def _is_user_property(name: str) -> bool:
+    """A ``--prop`` property: one the user asked for, which is never skipped silently."""
+    return name.startswith(_USER_PROPERTY) and name[len(_USER_PROPERTY) :].isdigit()
 
 
 # ---------------------------------------------------------------------- the chains
 def _check_all(
     dtmc: Any, props: Mapping[str, str], backends: Sequence[str]
 ) -> tuple[dict[str, dict[str, float]], dict[str, float], dict[str, str]]:
-    """Values per backend and property, seconds per backend, and skipped properties."""
+    """Values per backend and property, seconds per backend, and skipped properties.
+
+    A default property that does not resolve on this chain (a label it lacks) is skipped
+    with the reason; a ``--prop`` property that does not is an error (exit status 2).
+
+    Raises:
+        LabelError: A ``--prop`` property names a label the chain does not have.
+        ConfigError: A ``--prop`` property does not resolve otherwise (a reward name).
+    """
+    from ltlsafe.errors import LabelError
     from ltlsafe.verify import check
     from ltlsafe.verify.check import resolve_all
 
@@ -394,7 +412,12 @@ def _check_all(
         try:
             resolve_all(dtmc, [text])
         except LtlsafeError as exc:
-            skipped[name] = str(exc).splitlines()[0]
+            reason = str(exc).splitlines()[0]
+            if _is_user_property(name):
+                if isinstance(exc, LabelError):  # its message quotes the property
+                    raise LabelError(f"--prop: {reason}") from None
+                raise ConfigError(f"--prop {text!r}: {reason}") from None
+            skipped[name] = reason
             continue
         usable[name] = text
     values: dict[str, dict[str, float]] = {}

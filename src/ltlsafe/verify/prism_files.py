@@ -299,6 +299,7 @@ def _first_data_line(path: Path) -> list[tuple[int, str]]:
 def _read_tra(path: Path) -> sp.csr_array:
     first = _first_data_line(path)
     n, m = _header(path, first, "states transitions")
+    _check_tra_counts(path, first[0][0], n, m)
     fast = _fast_table(path, first[0][0], (np.int64, np.int64, np.float64)) if m else None
     if fast is not None and fast[0].size == m:
         rows, cols, vals = fast
@@ -325,6 +326,30 @@ def _read_tra(path: Path) -> sp.csr_array:
         if not (0 <= rows[k] < n and 0 <= cols[k] < n):
             raise DTMCError(f"{path}:{lineno}: state index out of range 0..{n - 1} in {text!r}")
     return sp.csr_array((vals, (rows, cols)), shape=(n, n))
+
+
+def _check_tra_counts(path: Path, lineno: int, n: int, m: int) -> None:
+    """Refuse header counts the file cannot hold, before anything of their size is allocated.
+
+    Every transition takes a line of at least five bytes (``0 1 1``), and every state of a
+    DTMC has a transition (its row sums to 1), so ``n <= m <= size / 5``: a header that asks
+    for more (``2000000000 4`` in a five-line file) would otherwise have numpy allocate
+    gigabytes for a matrix of that many rows before the lines are counted.
+    """
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise DTMCError(f"cannot read {path}: {exc.strerror or exc}") from None
+    if m > size // 5:
+        raise DTMCError(
+            f"{path}:{lineno}: header says {m} transitions, but a file of {size} bytes holds "
+            f"at most {size // 5} transition lines"
+        )
+    if n > m:
+        raise DTMCError(
+            f"{path}:{lineno}: header says {n} states but only {m} transitions; every state "
+            f"of a DTMC needs at least one transition"
+        )
 
 
 def _fast_table(path: Path, skip: int, dtypes: tuple[type, ...]) -> tuple[np.ndarray, ...] | None:
@@ -368,7 +393,13 @@ def _read_lab(path: Path, n: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
             if header[pos:].strip() == "":
                 break
             raise DTMCError(f'{path}:{lineno}: expected index="name" pairs, got {header[pos:]!r}')
-        names[int(match.group(1))] = match.group(2)
+        index, name = int(match.group(1)), match.group(2)
+        if index in names:
+            raise DTMCError(
+                f'{path}:{lineno}: label index {index} appears twice in the header ("{names[index]}" '
+                f'and "{name}"); give every label its own index'
+            )
+        names[index] = name
         pos = match.end()
     if "init" not in names.values():
         raise DTMCError(f'{path}:{lineno}: no "init" label in the header {header!r}')
@@ -420,6 +451,8 @@ def _read_srew(path: Path, n: int) -> tuple[str, np.ndarray]:
     states, nz = _header(path, first, "states nonzeros")
     if states != n:
         raise DTMCError(f"{path}: header says {states} states, the .tra file has {n}")
+    if nz > n:
+        raise DTMCError(f"{path}: header says {nz} non-zero rewards, more than the {n} states")
     values = np.zeros(n)
     fast = _fast_table(path, first[0][0], (np.int64, np.float64)) if nz else None
     if fast is not None and fast[0].size == nz and fast[0].min() >= 0 and fast[0].max() < n:

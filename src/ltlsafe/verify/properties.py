@@ -152,6 +152,10 @@ _SUPPORTED = (
 )
 
 
+#: Path operators of PRISM's PCTL/LTL, which cannot stand where a state formula is expected.
+_PATH_OPERATORS = ("X", "F", "G", "U", "W", "R", "M")
+
+
 @dataclass
 class _Tok:
     kind: str
@@ -334,6 +338,13 @@ class _Parser:
             return Const(tok.text == "true")
         if tok.kind == "name" and tok.text in ("P", "R", "S"):
             raise self.fail("nested P/R/S operators are not supported")
+        if tok.kind == "name" and tok.text in _PATH_OPERATORS:
+            # ``F X φ``, ``G F φ``: a path operator where a state formula must stand (a label
+            # that happens to be called X would be written "X").
+            raise self.fail(
+                f"nested path operator {tok.text!r} is not supported (only X X … nests); a "
+                f'label named {tok.text} is written "{tok.text}"'
+            )
         if tok.kind == "name":
             raise self.fail(f'labels are quoted in PRISM: write "{tok.text}", not {tok.text}')
         raise self.fail(f"expected a state formula, found {self.describe(tok)}")

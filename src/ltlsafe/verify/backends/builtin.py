@@ -6,7 +6,9 @@ Semantics follow PRISM/Storm exactly so values can be compared:
   φ-states; prob1: states that cannot leave the φ-region towards prob0), then one linear
   solve on the remaining states reachable from the initial distribution. Solving only on
   the "maybe" states makes ``I - A`` non-singular (every maybe state can reach ψ).
-* bounded ``U<=k``: k sparse matrix–vector products.
+* bounded ``U<=k``: up to k sparse matrix–vector products, stopping once the values stop
+  changing (bit for bit: the result is that of all k), so a huge k costs no more than the
+  steps to convergence.
 * ``G φ`` = 1 − ``P[F !φ]`` (duality), bounded likewise.
 * ``R=? [F φ]``: rewards of the states visited *before* φ (a state's reward is earned on
   leaving it); infinite in every state from which φ is reached with probability < 1 —
@@ -27,7 +29,7 @@ chains because its fill-in is catastrophic (REFERENCE.md: 10 s at 10^4 random st
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import scipy.sparse as sp
@@ -51,6 +53,9 @@ DIRECT_SOLVE_MAX = 2000
 
 ITERATIVE_RTOL = 1e-12
 """Relative residual tolerance of the iterative solvers."""
+
+BOUNDED_STEP_LIMIT = 1_000_000
+"""Most steps a bounded property (``U<=k``, ``C<=k``) may take without its values settling."""
 
 SETTINGS = {
     "method": f"graph analysis, then sparse LU (<= {DIRECT_SOLVE_MAX} unknowns, or per "
@@ -158,20 +163,15 @@ class _Checker:
     def bounded_until(self, left: np.ndarray, right: np.ndarray, k: int) -> np.ndarray:
         stay = (left & ~right).astype(np.float64)
         goal = right.astype(np.float64)
-        values = goal.copy()
-        for _ in range(k):
-            values = goal + stay * (self.matrix @ values)
-        return values
+        return _iterate(lambda v: goal + stay * (self.matrix @ v), goal.copy(), k, "U<=k")
 
     # ------------------------------------------------------------------ rewards
     def reward(self, prop: RewardQuery) -> np.ndarray:
         assert prop.reward is not None, "resolve() fills in the reward name"  # internal
         rewards = self.dtmc.rewards[prop.reward]
         if prop.op == "C":
-            values = np.zeros(self.dtmc.n_states)
-            for _ in range(prop.bound or 0):
-                values = rewards + self.matrix @ values
-            return values
+            start = np.zeros(self.dtmc.n_states)
+            return _iterate(lambda v: rewards + self.matrix @ v, start, prop.bound or 0, "C<=k")
         assert prop.target is not None  # internal: the parser always sets it for F
         target = self.mask(prop.target)
         everywhere = np.ones_like(target)
@@ -185,6 +185,35 @@ class _Checker:
             idx = np.flatnonzero(maybe)
             values[idx] = np.maximum(_solve(self.matrix[idx][:, idx], rewards[idx]), 0.0)
         return values
+
+
+def _iterate(
+    step: Callable[[np.ndarray], np.ndarray], start: np.ndarray, k: int, what: str
+) -> np.ndarray:
+    """``step`` applied ``k`` times to ``start``, stopping as soon as the values settle.
+
+    ``step`` is deterministic: once it returns exactly (bit for bit) its input, every later
+    step would too, so stopping there gives the very floats of all ``k`` steps. Bounded
+    values settle when they meet the unbounded ones (geometrically fast on chains that reach
+    their targets or absorbing states), which makes ``F<=100000000`` cost what ``F<=200``
+    does. A chain whose values keep changing (a reward earned forever, very slow mixing)
+    still costs ``k`` steps; past :data:`BOUNDED_STEP_LIMIT` of them it is refused.
+
+    Raises:
+        SolverError: More than :data:`BOUNDED_STEP_LIMIT` steps did not settle the values.
+    """
+    values = start
+    for done in range(k):
+        if done >= BOUNDED_STEP_LIMIT:
+            raise SolverError(
+                f"{what} with k = {k}: the values still change after {BOUNDED_STEP_LIMIT} "
+                f"steps on this chain; use --backend storm or a smaller bound"
+            )
+        new = step(values)
+        if np.array_equal(new, values):
+            return new
+        values = new
+    return values
 
 
 def _solve(sub: sp.csr_array, rhs: np.ndarray) -> np.ndarray:
