@@ -77,6 +77,9 @@ class EnvProfile:
         summary_metrics: ``eval/summary.json`` metric name → column summed per episode.
         model: ``module:Class`` of the exact transition model (constructed with the
             environment options), or ``None`` when the environment has none.
+        policy: ``module:Class`` of the environment's own SB3 policy (an
+            ``ActorCriticPolicy`` subclass taking ``env_options``), used when a config
+            names none; ``None`` = SB3's ``MlpPolicy``.
         reference_policies: Policy name → ``module:Class`` of a scripted policy, built as
             ``Class(**options)`` and called as ``policy(obs (N, d)) -> actions (N, m)``
             (``ltlsafe evaluate --policy NAME``): what the environment allows, to measure
@@ -107,6 +110,7 @@ class EnvProfile:
     mc_events: Mapping[str, tuple[str, str]] = field(default_factory=dict)
     summary_metrics: Mapping[str, str] = field(default_factory=dict)
     model: str | None = None
+    policy: str | None = None
     reference_policies: Mapping[str, str] = field(default_factory=dict)
     steps_lower_bound: str | None = None
     horizon_option: str = "max_steps"

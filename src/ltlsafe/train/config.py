@@ -110,7 +110,13 @@ class TrainConfig:
     """Gradient clipping norm."""
 
     net_arch: list[int] = field(default_factory=lambda: [64, 64])
-    """Hidden layer sizes of the policy and value MLPs."""
+    """Hidden layer sizes of the policy and value MLPs (``policy: MlpPolicy``)."""
+
+    policy: str = ""
+    """SB3 policy: ``MlpPolicy``, ``module:Class`` (an ``ActorCriticPolicy`` subclass), or empty = the environment's own (Serving Robots: ltlsafe.envs.serving.policy:ServingPolicy; others MlpPolicy)."""
+
+    policy_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Extra keyword arguments of the policy class (SB3's ``policy_kwargs``; saved with the model)."""
 
     progress_bar: bool = True
     """Show a progress bar while training."""
@@ -193,6 +199,11 @@ class TrainConfig:
         return self.profile.penalty_coef if self.penalty_coef is None else self.penalty_coef
 
     @property
+    def resolved_policy(self) -> str:
+        """The policy in use: ``MlpPolicy`` or ``module:Class``."""
+        return self.policy.strip() or self.profile.policy or "MlpPolicy"
+
+    @property
     def resolved_shaping(self) -> float:
         """The shaping weight in use (the environment's default when unset)."""
         return self.profile.shaping if self.shaping is None else self.shaping
@@ -253,6 +264,12 @@ class TrainConfig:
             raise ConfigError(f"seed: must lie in [0, {MAX_SEED}] (2**32 - 1), got {self.seed!r}")
         if not isinstance(self.env_options, dict):
             raise ConfigError("env_options: must be a mapping of option names to values")
+        policy = self.policy.strip()
+        if policy and policy != "MlpPolicy" and ":" not in policy:
+            raise ConfigError(
+                f"policy: expected MlpPolicy or module:Class (an SB3 ActorCriticPolicy), got "
+                f"{policy!r}"
+            )
 
     def check_environment(self) -> tuple[str, ...]:
         """Build the environment once and compile the spec; returns the environment's labels.

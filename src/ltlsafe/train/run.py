@@ -15,6 +15,7 @@ The same config and seed give the same model (single torch thread, deterministic
 
 from __future__ import annotations
 
+import importlib
 import importlib.metadata
 import os
 import platform
@@ -141,12 +142,29 @@ def build_venv(config: TrainConfig, num_envs: int | None = None, seed: int | Non
     )
 
 
+def policy_spec(config: TrainConfig) -> tuple[Any, dict[str, Any]]:
+    """The SB3 policy (``"MlpPolicy"`` or a class) and its ``policy_kwargs`` for ``config``."""
+    name = config.resolved_policy
+    if name == "MlpPolicy":
+        return name, {"net_arch": list(config.net_arch), **config.policy_kwargs}
+    module, _, attr = name.partition(":")
+    try:
+        cls = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ConfigError(f"policy: cannot import {name!r}: {exc}") from None
+    kwargs = dict(config.policy_kwargs)
+    if name == config.profile.policy:  # the environment's own policy reads its options
+        kwargs.setdefault("env_options", dict(config.env_options))
+    return cls, kwargs
+
+
 def make_ppo(config: TrainConfig, venv: Any, tensorboard_log: str | None = None) -> Any:
     """SB3 PPO with the config's settings on ``venv`` (CPU, seeded)."""
     from stable_baselines3 import PPO
 
+    policy, policy_kwargs = policy_spec(config)
     return PPO(
-        "MlpPolicy",
+        policy,
         venv,
         learning_rate=config.learning_rate,
         n_steps=config.n_steps,
@@ -158,7 +176,7 @@ def make_ppo(config: TrainConfig, venv: Any, tensorboard_log: str | None = None)
         ent_coef=config.ent_coef,
         vf_coef=config.vf_coef,
         max_grad_norm=config.max_grad_norm,
-        policy_kwargs={"net_arch": list(config.net_arch)},
+        policy_kwargs=policy_kwargs,
         tensorboard_log=tensorboard_log,
         seed=config.seed,
         device="cpu",
@@ -249,6 +267,9 @@ def _train_into(config: TrainConfig, run: RunDir) -> RunResult:
         run.run_info,
         {
             "versions": package_versions(),
+            "policy": config.resolved_policy,
+            "policy_kwargs": model.policy_kwargs,
+            "shaping": config.resolved_shaping,
             "timesteps": timesteps,
             "seconds": seconds,
             "steps_per_second": result.steps_per_second,

@@ -49,6 +49,7 @@ from gymnasium import spaces
 
 from ltlsafe.envs import rng
 from ltlsafe.envs.options import ActionError
+from ltlsafe.envs.serving.geometry import _popcount, greedy_matching
 from ltlsafe.envs.serving.options import (
     DEFAULT_SEATS,
     DEFAULT_STARTS,
@@ -59,55 +60,14 @@ from ltlsafe.errors import ConfigError
 
 # The layout constants and the options live in ltlsafe.envs.serving.options; they stay
 # importable from here, where they were first defined.
-__all__ = [
-    "DEFAULT_SEATS",
-    "DEFAULT_STARTS",
-    "DIRECTIONS",
-    "ServingOptions",
-    "ServingRobotsCore",
-    "greedy_matching",
-]
+__all__ = ["DEFAULT_SEATS", "DEFAULT_STARTS", "DIRECTIONS", "ServingOptions", "ServingRobotsCore"]
 
 
-def _popcount(x: np.ndarray) -> np.ndarray:
-    """Set bits per element of a non-negative int64 array (numpy < 2 has no bitwise_count)."""
-    if hasattr(np, "bitwise_count"):
-        out: np.ndarray = np.bitwise_count(x)
-        return out
-    count = np.zeros(x.shape, dtype=np.int64)
-    y = x.copy()
-    while y.any():
-        count += y & 1
-        y >>= 1
-    return count
-
-
-def greedy_matching(dist: np.ndarray, open_: np.ndarray) -> np.ndarray:
-    """Greedy robot ↔ open-request pairs, the closest pair first: ``(M, R)`` seat or −1.
-
-    Repeatedly pair the closest (robot, open seat) pair and remove both, so each robot gets
-    at most one request and each request one robot (the scripted heuristic's assignment and
-    the ``"matching"`` potential).
-
-    Args:
-        dist: ``(M, R, S)`` robot-to-seat distances.
-        open_: ``(M, S)`` open requests.
-    """
-    m, r, s = dist.shape
-    cost = np.where(open_[:, None, :], dist, np.inf)
-    target = np.full((m, r), -1, dtype=np.int64)
-    rows = np.arange(m)
-    flat = cost.reshape(m, -1)  # a view: the removals below update it
-    for _ in range(min(r, s)):
-        k = flat.argmin(axis=1)
-        ok = np.isfinite(flat[rows, k])
-        if not ok.any():
-            break
-        robot, seat = np.divmod(k, s)
-        target[rows[ok], robot[ok]] = seat[ok]
-        cost[rows[ok], robot[ok], :] = np.inf
-        cost[rows[ok], :, seat[ok]] = np.inf
-    return target
+#: Up to this many candidate actions per copy, ``predict_labels`` evaluates each candidate
+#: with the step's own arithmetic. Measured at N = 32: 4x faster than the general path for
+#: one candidate, even at about 12, 2.5x slower at 32 (the shield asks for the proposal,
+#: then for 21 single changes, which take the general path).
+_DIRECT_CANDIDATES = 8
 
 
 class ServingRobotsCore:
@@ -469,10 +429,13 @@ class ServingRobotsCore:
             return self._predict_one(self._check_actions(a, (self.num_envs,)))
         if a.ndim != 3:
             raise ActionError(f"actions must have shape (N, R) or (N, K, R), got {a.shape}")
-        if a.shape[1] == 1:
-            out = self._predict_one(self._check_actions(a[:, 0], (self.num_envs,)))
-            return {k: v[:, None] for k, v in out.items()}
-        a = self._check_actions(a, (self.num_envs, a.shape[1]))
+        k_count = a.shape[1]
+        if k_count <= _DIRECT_CANDIDATES:  # few candidates: the step's arithmetic on each
+            a = self._check_actions(a, (self.num_envs, k_count))
+            flat = a.reshape(self.num_envs * k_count, self.n_robots)
+            out = self._predict_one(flat, repeat=k_count)
+            return {name: v.reshape(self.num_envs, k_count) for name, v in out.items()}
+        a = self._check_actions(a, (self.num_envs, k_count))
         n, r, m = self.num_envs, self.n_robots, len(DIRECTIONS)
         # Each robot has only m possible moves: evaluate those (N, m, R) once, then combine
         # the K candidates with gathers on (N, K) arrays. Every float goes through the same
@@ -522,27 +485,34 @@ class ServingRobotsCore:
             labels[f"battery_{i}"] = battery[..., i]
         return labels
 
-    def _predict_one(self, a: np.ndarray) -> dict[str, np.ndarray]:
-        """:meth:`predict_labels` for one joint action per copy, ``(N, R)`` → ``(N,)``.
+    def _predict_one(self, a: np.ndarray, repeat: int = 1) -> dict[str, np.ndarray]:
+        """:meth:`predict_labels` for one joint action per row, ``(M, R)`` → ``(M,)``.
 
-        The labels part of :meth:`step` on a copy of nothing: the same helpers
-        (``_move``, ``_pair_min``, ``_seat_gap``) on the same arrays in the same order, so
-        the floats are bit for bit those of the step (where the step takes the seat gaps as
-        the minimum of the robot-to-seat distances instead, that is the same number: sqrt is
-        monotone and correctly rounded). About R·S distances per copy
-        instead of the m·R·S of the general path, which the shield pays on every step.
+        The labels part of :meth:`step`: the same helpers (``_move``, ``_pair_min``,
+        ``_seat_gap``) on the same arrays in the same order, so the floats are bit for bit
+        those of the step (where the step takes the seat gaps as the minimum of the
+        robot-to-seat distances instead, that is the same number: sqrt is monotone and
+        correctly rounded). ``repeat = K`` evaluates ``K`` candidates per copy (rows
+        ``i * K … i * K + K - 1`` belong to copy ``i``) on the copies' state repeated: R·S
+        distances per candidate, against the general path's fixed m·R·S per copy plus its
+        gathers, which is cheaper up to :data:`_DIRECT_CANDIDATES` candidates.
         """
         o = self.options
-        new, battery, _ = self._move(self.pos, self.battery, a)
+        pos, battery, active = self.pos, self.battery, self.active
+        issued, t = self.issued, self.t
+        if repeat > 1:
+            pos, battery, active = (np.repeat(x, repeat, axis=0) for x in (pos, battery, active))
+            issued, t = np.repeat(issued, repeat), np.repeat(t, repeat)
+        new, battery, _ = self._move(pos, battery, a)
         min_dist = self._pair_min(new)
-        served_mask = self.active & (self._seat_gap(new) <= o.service_range)
-        all_served = (self.issued >= o.quota) & ~(self.active & ~served_mask).any(axis=1)
+        served_mask = active & (self._seat_gap(new) <= o.service_range)
+        all_served = (issued >= o.quota) & ~(active & ~served_mask).any(axis=1)
         labels: dict[str, np.ndarray] = {
             "collision": min_dist < o.safety_distance,
             "min_dist": min_dist,
             "served": served_mask.sum(axis=1).astype(np.float64),
             "all_served": all_served,
-            "done": all_served | (self.t + 1 >= o.max_steps),
+            "done": all_served | (t + 1 >= o.max_steps),
         }
         for i in range(self.n_robots):
             labels[f"battery_{i}"] = battery[:, i]

@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 
 from ltlsafe.envs import rng
-from ltlsafe.envs.serving.core import ServingRobotsCore, greedy_matching
+from ltlsafe.envs.serving.core import ServingRobotsCore
+from ltlsafe.envs.serving.geometry import greedy_matching
 from ltlsafe.envs.serving.options import DIRECTIONS, ServingOptions
 
 __all__ = ["HeuristicPolicy", "arrival_lower_bound"]

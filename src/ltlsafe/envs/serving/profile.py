@@ -47,6 +47,7 @@ SERVING = EnvProfile(
         "served_per_episode": "label:served",
         "battery": "battery_used",
     },
+    policy="ltlsafe.envs.serving.policy:ServingPolicy",
     reference_policies={"heuristic": "ltlsafe.envs.serving.heuristic:HeuristicPolicy"},
     steps_lower_bound="ltlsafe.envs.serving.heuristic:arrival_lower_bound",
     # Abstractions that generalise where the paper's (observation, action) mapping gives one

@@ -1,0 +1,243 @@
+"""A PPO policy for Serving Robots that reads the task's structure from the paper's observation.
+
+The environment keeps the paper's 19 numbers (robot x, y and 13 request flags, floor
+units). A plain MLP must learn from them that a robot should walk to *one* open request
+that no other robot is closer to — an argmin over seats followed by a conversion of a
+vector into one of 8 directions — and at 80k steps it does not (greedy PPO finishes ≈ 10 %
+of episodes). :class:`ServingPolicy` computes, inside the network, the relative vectors
+the task is about and lets the learning decide what to do with them:
+
+* **Which request** (learned): for each robot ``i`` and each target — the 13 seats, and
+  the robot's own start point as a "wait" target — a small shared MLP scores features of
+  the pair: the robot's distance, the nearest *other* robot's distance, their difference,
+  how many other robots are closer, whether it is the wait target, how many requests are
+  open. A softmax over the open seats and the wait target gives each robot an attention
+  over targets.
+* **Where to step** (fixed geometry, learned sharpness): the logit of direction ``d`` is
+  ``κ · u_d · ĝ_i``, ``ĝ_i`` the attention-weighted unit vector towards the targets and
+  ``u_d`` the move direction — so a robot prefers the moves that close in on its target.
+* **Keeping apart** (learned): the clearance between robot ``i``'s next position after
+  move ``d`` and every other robot, through a few hinge functions with learned weights,
+  is a penalty on that logit (zero at initialisation: avoidance is learned from the
+  collision cost, not assumed).
+* **Value**: an MLP over the observation and geometric summaries (each robot's nearest
+  open request, the summed gap of the open requests to their nearest robots — the shaping
+  potential —, how many are open).
+
+Parameters are shared across robots (one scorer, one repulsion), so every robot-step
+trains the same weights; the whole actor has 134 parameters. It is a standard SB3 ``ActorCriticPolicy``: the network is
+supplied through ``_build_mlp_extractor`` (SB3's documented extension point for custom
+networks), and its logits are the action distribution's, so ``action_net`` is the
+identity. ``PPO.load(run/model.zip)`` works (the class is importable and its keyword
+arguments — the environment options — are saved with the model); ``predict``,
+``get_distribution`` (the shield's tie-breaks) and ``evaluate_actions`` are SB3's own.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3.common.policies import ActorCriticPolicy
+from torch import nn
+
+from ltlsafe.envs.serving.options import DIRECTIONS, ServingOptions
+
+__all__ = ["ServingNetwork", "ServingPolicy"]
+
+#: Clearances (in safety distances) at which the repulsion's hinges start.
+HINGES = (1.0, 1.5, 2.0, 3.0)
+
+
+def _mlp(sizes: list[int], act: type[nn.Module] = nn.Tanh) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for a, b in zip(sizes, sizes[1:]):
+        layers += [nn.Linear(a, b), act()]
+    return nn.Sequential(*layers[:-1])  # no activation on the output
+
+
+class ServingNetwork(nn.Module):
+    """Actor logits ``(B, R·8)`` and a value latent from Serving Robots observations.
+
+    Args:
+        obs_dim: Width of the observation (19, or more with a product observation; the
+            extra columns feed the value network only).
+        options: The environment's options (seats, starts, floor, step, safety distance).
+        hidden: Width of the target scorer's hidden layer.
+        value_arch: Hidden layer sizes of the value MLP.
+    """
+
+    # Buffers, declared for the type checker (register_buffer sets them).
+    targets: torch.Tensor
+    is_home: torch.Tensor
+    own_home: torch.Tensor
+    self_inf: torch.Tensor
+    moves: torch.Tensor
+    units: torch.Tensor
+    hinges: torch.Tensor
+
+    def __init__(
+        self,
+        obs_dim: int,
+        options: ServingOptions,
+        hidden: int = 16,
+        value_arch: tuple[int, ...] = (64, 64),
+    ) -> None:
+        super().__init__()
+        o = options
+        self.n_robots = r = len(o.robot_starts)
+        self.n_seats = s = len(o.seats)
+        self.floor = float(o.floor_size)
+        self.safety = float(o.safety_distance)
+        # Targets: the 13 seats, then the robots' start points ("wait" targets; robot i may
+        # only pick its own). Constant geometry lives in buffers (saved, moved with .to()).
+        targets = np.concatenate([np.asarray(o.seats), np.asarray(o.robot_starts)])
+        self.register_buffer("targets", torch.tensor(targets, dtype=torch.float32))
+        is_home = np.r_[np.zeros(s), np.ones(r)]
+        self.register_buffer("is_home", torch.tensor(is_home, dtype=torch.float32))
+        self.register_buffer("own_home", torch.eye(r, dtype=torch.bool))
+        # +inf on the diagonal: "the other robots" of robot i exclude i itself.
+        self.register_buffer("self_inf", torch.diag(torch.full((r,), float("inf"))))
+        self.register_buffer("moves", torch.tensor(DIRECTIONS * o.step_length, dtype=torch.float32))
+        self.register_buffer("units", torch.tensor(DIRECTIONS, dtype=torch.float32))
+        self.register_buffer("hinges", torch.tensor(HINGES, dtype=torch.float32))
+        self.scorer = _mlp([6, hidden, 1])
+        # Repulsion: a learned mix of hinges relu(c − clearance/safety) at a few clearances
+        # c — cheap (no MLP over the R·8·R pairs) and zero at initialisation, so avoidance
+        # is learned from the collision cost, not assumed.
+        self.repulsion = nn.Parameter(torch.zeros(len(HINGES)))
+        self.log_kappa = nn.Parameter(torch.tensor(math.log(3.0)))
+        self.value = _mlp([obs_dim + 2 * r + 2, *value_arch])
+        self.latent_dim_pi = r * len(DIRECTIONS)
+        self.latent_dim_vf = value_arch[-1]
+
+    def _geometry(self, obs: torch.Tensor) -> dict[str, torch.Tensor]:
+        r, s = self.n_robots, self.n_seats
+        pos = obs[:, : 2 * r].reshape(-1, r, 2)
+        open_ = obs[:, 2 * r : 2 * r + s] > 0.5
+        rel = self.targets - pos[:, :, None]  # (B, R, T, 2), T = S + R targets
+        dist = rel.norm(dim=-1)  # (B, R, T)
+        return {"pos": pos, "open": open_, "rel": rel, "dist": dist}
+
+    def forward_actor(self, obs: torch.Tensor) -> torch.Tensor:
+        """Logits of every robot's 8 moves, ``(B, R·8)``."""
+        return self._actor(self._geometry(obs))
+
+    def forward_critic(self, obs: torch.Tensor) -> torch.Tensor:
+        """The value network's last hidden layer."""
+        return self._critic(obs, self._geometry(obs))
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(actor logits, value latent)`` (SB3's ``mlp_extractor`` protocol)."""
+        g = self._geometry(obs)  # once for both heads
+        return self._actor(g), self._critic(obs, g)
+
+    def _actor(self, g: dict[str, torch.Tensor]) -> torch.Tensor:
+        pos, open_, rel, dist = g["pos"], g["open"], g["rel"], g["dist"]
+        b, r, t = dist.shape
+        others = dist[:, None] + self.self_inf[None, :, :, None]  # (B, R, R, T)
+        # Other robots matter for the seats; a robot's wait target is its own.
+        seat = 1.0 - self.is_home
+        other_min = others.amin(dim=2) * seat
+        closer = (others < dist[:, :, None]).sum(dim=2) * seat  # the diagonal never counts
+        n_open = open_.sum(dim=1).float() / self.n_seats
+        features = torch.stack(
+            [
+                dist / self.floor,
+                other_min / self.floor,
+                (dist - other_min) / self.floor,
+                closer / max(r - 1, 1),
+                self.is_home.expand(b, r, t),
+                n_open[:, None, None].expand(b, r, t),
+            ],
+            dim=-1,
+        )
+        scores = self.scorer(features)[..., 0]  # (B, R, T)
+        allowed = torch.cat(
+            [open_[:, None].expand(b, r, self.n_seats), self.own_home.expand(b, r, r)], 2
+        )
+        attention = torch.softmax(scores.masked_fill(~allowed, -1e9), dim=-1)
+        unit = rel / dist.clamp_min(1e-3)[..., None]
+        heading = torch.einsum("brt,brtc->brc", attention, unit)
+        logits = self.log_kappa.exp() * (heading @ self.units.T)  # (B, R, 8)
+        # Clearance of each robot's next position after each move from the other robots.
+        nxt = (pos[:, :, None] + self.moves).clamp(0.0, self.floor)  # (B, R, 8, 2)
+        gap = (nxt[:, :, :, None] - pos[:, None, None]).norm(dim=-1)  # (B, R, 8, R)
+        gap = gap + self.self_inf[None, :, None, :]
+        hinge = torch.relu(self.hinges - (gap / self.safety)[..., None]).sum(dim=-2)
+        logits = logits - hinge @ self.repulsion
+        return logits.reshape(b, -1)
+
+    def _critic(self, obs: torch.Tensor, g: dict[str, torch.Tensor]) -> torch.Tensor:
+        s = self.n_seats
+        dist, open_ = g["dist"][..., :s], g["open"]
+        # Each robot's nearest open request, and the summed gap of the open requests to
+        # their nearest robot (the shaping potential, which the value has to undo).
+        nearest = dist.masked_fill(~open_[:, None], float("inf")).amin(dim=2)  # (B, R)
+        some = torch.isfinite(nearest)
+        nearest = torch.where(some, nearest, torch.zeros_like(nearest))
+        seat_gap = dist.amin(dim=1) * open_  # (B, S)
+        summary = torch.cat(
+            [
+                nearest / self.floor,
+                some.float(),
+                seat_gap.sum(dim=1, keepdim=True) / self.floor,
+                open_.sum(dim=1, keepdim=True).float() / s,
+            ],
+            dim=1,
+        )
+        scaled = torch.cat(
+            [obs[:, : 2 * self.n_robots] / self.floor, obs[:, 2 * self.n_robots :]], 1
+        )
+        out: torch.Tensor = torch.tanh(self.value(torch.cat([scaled, summary], dim=1)))
+        return out
+
+
+class ServingPolicy(ActorCriticPolicy):
+    """SB3's ``ActorCriticPolicy`` with :class:`ServingNetwork` as its network.
+
+    Args:
+        observation_space: As SB3 passes it.
+        action_space: ``MultiDiscrete([8] * R)``.
+        lr_schedule: As SB3 passes it.
+        env_options: The environment's options (recorded with the model, so ``PPO.load``
+            rebuilds the same geometry).
+        hidden: Width of the target scorer's hidden layer.
+        value_arch: Hidden sizes of the value MLP.
+        **kwargs: Passed to ``ActorCriticPolicy`` (``net_arch`` is not used).
+    """
+
+    def __init__(
+        self,
+        observation_space: Any,
+        action_space: Any,
+        lr_schedule: Any,
+        env_options: Mapping[str, Any] | None = None,
+        hidden: int = 16,
+        value_arch: tuple[int, ...] | list[int] = (64, 64),
+        **kwargs: Any,
+    ) -> None:
+        self.env_options = dict(env_options or {})
+        self.hidden = int(hidden)
+        self.value_arch = tuple(int(v) for v in value_arch)
+        kwargs.pop("net_arch", None)
+        kwargs.setdefault("ortho_init", False)  # the network initialises itself
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+        # The network's logits are the distribution's: no extra linear layer on top.
+        self.action_net = nn.Identity()
+        self.optimizer = self.optimizer_class(  # as ActorCriticPolicy._build makes it
+            self.parameters(),
+            lr=lr_schedule(1),
+            **self.optimizer_kwargs,  # type: ignore[call-arg]
+        )
+
+    def _build_mlp_extractor(self) -> None:
+        options = ServingOptions.from_kwargs(**self.env_options)
+        obs_dim = int(np.prod(self.observation_space.shape or (0,)))
+        # SB3 types the attribute as its MlpExtractor; any module with its protocol works.
+        self.mlp_extractor = ServingNetwork(  # type: ignore[assignment]
+            obs_dim, options, self.hidden, self.value_arch
+        )
