@@ -9,6 +9,7 @@ env_options: {}            # ServingRobotsCore options, e.g. {max_steps: 200, qu
 spec: "G !collision"
 mode: penalty              # none | penalty | lagrangian | shield
 penalty_coef: 1.0          # per collision step (the env's own collision_penalty is 0.5)
+policy: ""                 # "" = the environment's own (ServingPolicy); or MlpPolicy
 lagrangian_init: 0.001     # mode lagrangian: λ0, its learning rate and the per-episode budget
 lagrangian_lr: 0.035
 cost_limit: 0.0

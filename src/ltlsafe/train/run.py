@@ -20,6 +20,7 @@ import importlib.metadata
 import os
 import platform
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -193,7 +194,11 @@ def _tensorboard_available() -> bool:
 
 
 def train(
-    config: TrainConfig, run_dir: str | os.PathLike[str], *, force: bool = False
+    config: TrainConfig,
+    run_dir: str | os.PathLike[str],
+    *,
+    force: bool = False,
+    callbacks: Sequence[Any] = (),
 ) -> RunResult:
     """Train PPO under ``config`` and write the run directory.
 
@@ -203,6 +208,8 @@ def train(
             :data:`ltlsafe.rundir.MODEL_FILES`) is refused, so that no result of another
             model stays beside the new one.
         force: Remove an earlier run's files first instead of refusing.
+        callbacks: More SB3 callbacks (``BaseCallback``), run after the constraint's own
+            (e.g. checkpoints, evaluations).
 
     Returns:
         A :class:`RunResult`.
@@ -218,7 +225,7 @@ def train(
     run = RunDir(run_dir)
     created = run.prepare(force=force)
     try:
-        return _train_into(config, run)
+        return _train_into(config, run, callbacks)
     except BaseException:
         # A run without its model (disk full, Ctrl-C, a crash) is not a run: leave nothing
         # that a later evaluate or sweep could mistake for one.
@@ -226,7 +233,7 @@ def train(
         raise
 
 
-def _train_into(config: TrainConfig, run: RunDir) -> RunResult:
+def _train_into(config: TrainConfig, run: RunDir, callbacks: Sequence[Any] = ()) -> RunResult:
     """The training itself, into a prepared run folder."""
     out = run.root
     atomic.write_json(run.config, config.to_dict())
@@ -243,7 +250,7 @@ def _train_into(config: TrainConfig, run: RunDir) -> RunResult:
     start = time.perf_counter()
     model.learn(
         total_timesteps=config.total_timesteps,
-        callback=callback,
+        callback=[callback, *callbacks],
         progress_bar=config.progress_bar,
         tb_log_name="ppo",
     )
