@@ -50,8 +50,8 @@ def test_validation_block_shape_and_rule(serving_random):
             assert row["observed"] == block["observed"][prop]["value"]
     # The best is the lowest score among the chains that do not restate the sample.
     usable = {k: c["score"] for k, c in block["chains"].items() if c["visited_once_fraction"] < 0.5}
-    assert block["best"] in usable
-    assert usable[block["best"]] == pytest.approx(min(usable.values()), abs=1e-9)
+    assert block["best"] in usable  # ties within 1e-6 go to the finer chain
+    assert round(usable[block["best"]], 6) == round(min(usable.values()), 6)
     assert block["chains"]["exact"]["restates_sample"]  # continuous observations
     assert "exact" not in usable
 

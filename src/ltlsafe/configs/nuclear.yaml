@@ -8,7 +8,9 @@ base:
   progress_bar: false
   tensorboard: false
 evaluate: {episodes: 100, deterministic: true, seed: 10000}
-verify: {enabled: true, abstraction: exact, backends: [storm, builtin], induced: true}
+# validate: Monte Carlo over 10,000 fresh episodes beside the exact induced DTMC and the DTMC
+# from the 100 evaluation episodes (the paper's method): the report's exact-vs-estimated table.
+verify: {enabled: true, abstraction: exact, backends: [storm, builtin], induced: true, validate: 10000}
 seeds: [0]                  # one model per config, as the paper; add seeds for CIs over training runs (x2 wall time)
 grid:
   - name: paper

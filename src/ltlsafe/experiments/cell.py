@@ -13,7 +13,8 @@ docs/report.md:
   ``violation_rate*``;
 - DTMC values per backend: ``dtmc_<backend>_<quantity>`` (``steps``, ``collisions``,
   ``violations``, ``battery``, ``radiation``, ``p_safe``, ``p_done``, ``p_exceed``), sizes
-  ``dtmc_states``, ``dtmc_transitions``;
+  ``dtmc_states``, ``dtmc_transitions``, ``dtmc_visited_once`` (fraction of states seen on
+  one step); with ``verify.validate`` the validated best abstraction ``validation_best``;
 - timings: ``time_train_s``, ``time_evaluate_s``, ``time_verify_s``, ``train_steps_per_s``;
 - ``episode_rewards``: the per-episode list (kept in result.json, not in the CSV).
 """
@@ -93,6 +94,7 @@ def _verify(run_dir: Path, settings: Mapping[str, Any]) -> VerifyReport:
         abstraction=str(settings.get("abstraction", "exact")),
         backends=list(backends) if isinstance(backends, (list, tuple)) else [str(backends)],
         induced=bool(settings.get("induced", False)),
+        validate=int(settings.get("validate", 0) or 0),
     )
 
 
@@ -167,6 +169,7 @@ def flatten_verify(report: VerifyReport) -> dict[str, Any]:
             ("states", "states"),
             ("transitions", "transitions"),
             ("build_seconds", "build_s"),
+            ("visited_once_fraction", "visited_once"),
         ):
             if field in chain.dtmc:
                 out[f"{prefix}_{column}"] = float(chain.dtmc[field])
@@ -179,6 +182,9 @@ def flatten_verify(report: VerifyReport) -> dict[str, Any]:
             low, high = _pair(pair)
             out[f"{prefix}_interval_{quantity}_low"] = low
             out[f"{prefix}_interval_{quantity}_high"] = high
+    if report.validation:
+        out["validation_best"] = report.validation.get("best") or ""
+        out["validation_episodes"] = float(report.validation["episodes"])
     return out
 
 

@@ -3,7 +3,8 @@
 The HTML file is self-contained: styles inline, every image embedded as a base64 ``data:``
 URI, no script and no external reference, so it opens from disk (or as an e-mail
 attachment) with no server. Sections: summary, the paper's claims checked against our data,
-the tables, the figures (two sentences each), model selection, runs.
+the tables, verification (does the DTMC predict? see report.verification), the figures (two
+sentences each), model selection, runs.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from ltlsafe.report.figures import Figure, build_figures, safety_quantity
 from ltlsafe.report.results import collect, damaged_files, write_results_csv
 from ltlsafe.report.select import SelectionRule, candidates, select_best
 from ltlsafe.report.tables import Table, build_tables, fmt, runs_table, tables_markdown
+from ltlsafe.report.verification import verification_tables
 
 _STYLE = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1180px;margin:2em auto;padding:0 1em;color:#222}
@@ -89,11 +91,14 @@ def build_report(
     write_json(root / "best.json", best)
 
     tables = build_tables(df, experiment) if len(df) else []
-    write_text(root / "tables.md", tables_markdown(tables, df, experiment))
+    verification = verification_tables(root, best)
+    write_text(root / "tables.md", tables_markdown([*tables, *verification[1]], df, experiment))
     figures = build_figures(df, experiment, root, selection, best, media=media) if len(df) else []
     claims = check_claims(df, experiment) if len(df) else []
     write_json(root / "claims.json", claims_table(claims))
-    page = render_html(experiment, meta, df, tables, figures, claims, best, root)
+    page = render_html(
+        experiment, meta, df, tables, figures, claims, best, root, verification=verification
+    )
     write_text(root / "report.html", page)
     files = {
         "results": results_path,
@@ -115,8 +120,10 @@ def render_html(
     claims: list[Claim],
     best: dict[str, Any],
     root: Path,
+    *,
+    verification: tuple[str, list[Table]] = ("", []),
 ) -> str:
-    """The self-contained HTML page."""
+    """The self-contained HTML page (``verification``: :func:`verification_tables`)."""
     esc = html.escape
     n_ok = int((df["status"] == "ok").sum()) if len(df) else 0
     n_failed = int((df["status"] == "failed").sum()) if len(df) else 0
@@ -159,6 +166,7 @@ def render_html(
 
     parts.append("<h2 id='tables'>Tables (the paper's Tables 1–4 layout)</h2>")
     parts += [t.html() for t in tables]
+    parts += _verification_html(*verification)
 
     parts.append("<h2 id='figures'>Figures</h2>")
     for figure in figures:
@@ -200,6 +208,14 @@ def render_html(
         "per-run data in results.csv, tables in tables.md.</p></body></html>"
     )
     return "\n".join(parts)
+
+
+def _verification_html(note: str, tables: list[Table]) -> list[str]:
+    """The verification section (nothing when no run has the blocks)."""
+    if not (note or tables):
+        return []
+    head = "<h2 id='verification'>Verification: does the DTMC predict?</h2>"
+    return [head, f"<p>{html.escape(note)}</p>" if note else "", *[t.html() for t in tables]]
 
 
 def _figure_html(figure: Figure) -> str:

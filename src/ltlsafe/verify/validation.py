@@ -197,7 +197,7 @@ def validate_abstractions(
         "rule": "lowest mean |predicted - observed| / CI half-width among abstractions whose "
         f"states are visited once in under {RESTATES_SAMPLE_FRACTION:.0%} of cases",
         # Ties (often: every count-based chain has the sample's totals) go to the finer chain.
-        "best": min(usable, key=lambda k: (round(usable[k], 9), -chains[k]["states"]))
+        "best": min(usable, key=lambda k: (round(usable[k], 6), -chains[k]["states"]))
         if usable
         else None,
         "observed": {k: v.to_dict() for k, v in observed.items()},
