@@ -6,11 +6,18 @@
     only at small sizes, a power law is fitted, and its 10^6-state time is *extrapolated*
     (printed as such). The arrays route is measured at every size up to 10^6.
 (b) The built-in scipy checker against Storm on the same 10^5-state chain.
+(d) PRISM's explicit engine (the prism backend: explicit files, ``-ex -gs -absolute
+    -epsilon 1e-10 -maxiters``) beside Storm from arrays, on the same chains: wall time of
+    the whole backend call (PRISM: file writing, the JVM start, PRISM's build and check)
+    and PRISM's own reported construction and checking times. Needs a PRISM
+    (``LTLSAFE_PRISM``); skipped without one.
 
 Each chain: n states, 3 random successors per state plus a 5 % exit to an absorbing "done"
 state; the property is the expected number of steps to "done" (plus P=? [F "done"] in (b)).
 
 Run: OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_checkers.py
+(d) alone: LTLSAFE_PRISM=/path/to/prism-dist .venv/bin/python benchmarks/bench_checkers.py \
+    --text-sizes "" --array-sizes "" --builtin-size 0 --io-size 0 --prism-sizes 1000,10000,100000
 """
 
 from __future__ import annotations
@@ -85,6 +92,7 @@ def main() -> None:
     parser.add_argument("--array-sizes", default="1000,3000,10000,20000,100000,1000000")
     parser.add_argument("--builtin-size", type=int, default=100_000, help="0 skips (b)")
     parser.add_argument("--io-size", type=int, default=300_000, help="0 skips (c)")
+    parser.add_argument("--prism-sizes", default="1000,10000,100000", help='"" skips (d)')
     args = parser.parse_args()
     text_sizes = [int(s) for s in args.text_sizes.split(",") if s]
     array_sizes = [int(s) for s in args.array_sizes.split(",") if s]
@@ -129,6 +137,56 @@ def main() -> None:
         builtin_vs_storm(args.builtin_size)
     if args.io_size:
         explicit_io(args.io_size)
+    prism_sizes = [int(x) for x in args.prism_sizes.split(",") if x]
+    if prism_sizes:
+        prism_vs_storm(prism_sizes)
+
+
+def prism_vs_storm(sizes: list[int]) -> None:
+    import re
+    import subprocess
+
+    from ltlsafe.verify.backends import prism as prism_backend
+
+    print("\n(d) PRISM explicit engine vs Storm from arrays (expected steps, P[F<=20], P[G])")
+    exe = prism_backend.prism_executable()
+    if exe is None:
+        print("  (skipped: no PRISM; set LTLSAFE_PRISM)")
+        return
+    props = [PROPERTY, 'P=? [F<=20 "done"]', 'P=? [G !"done"]']
+    real_run = subprocess.run
+    print(
+        f"{'states':>9} {'storm total':>11} | {'prism total':>11} {'build':>7} {'check':>7} | "
+        f"{'prism/storm':>11} | max rel diff"
+    )
+    captured: dict[str, str] = {}
+
+    def spy(cmd, **kwargs):  # keep PRISM's own timing lines
+        done = real_run(cmd, **kwargs)
+        captured["out"] = done.stdout
+        return done
+
+    for n in sizes:
+        d = random_chain(n, seed=3)
+        t0 = time.perf_counter()
+        storm_values = check(d, props, "storm")
+        t1 = time.perf_counter()
+        prism_backend.subprocess.run = spy  # type: ignore[assignment]
+        try:
+            prism_values = check(d, props, "prism")
+        finally:
+            prism_backend.subprocess.run = real_run  # type: ignore[assignment]
+        t2 = time.perf_counter()
+        out = captured.get("out", "")
+        build = sum(map(float, re.findall(r"Time for model construction: ([\d.]+)", out)))
+        checking = sum(map(float, re.findall(r"Time for model checking: ([\d.]+)", out)))
+        rel = max(abs(a - b) / max(abs(a), 1e-300) for a, b in zip(storm_values, prism_values))
+        assert rel <= 1e-6, (storm_values, prism_values)  # same chain, same answer
+        print(
+            f"{n:>9} {t1 - t0:>10.3f}s | {t2 - t1:>10.3f}s {build:>6.2f}s {checking:>6.2f}s | "
+            f"{(t2 - t1) / (t1 - t0):>10.0f}x | {rel:.1e}",
+            flush=True,
+        )
 
 
 def explicit_io(n: int) -> None:
