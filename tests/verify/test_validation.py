@@ -115,3 +115,12 @@ def test_validation_is_reproducible_and_written(serving_random):
     assert a == b
     for chain in report.validation["chains"].values():
         assert math.isfinite(chain["score"])
+
+
+def test_an_unknown_abstraction_lists_the_environments_names(serving_random, capsys):
+    run, _ = serving_random
+    args = ["verify", str(run), "--policy", "random", "--abstraction", "cells9"]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "unknown abstraction 'cells9'" in err and "cells1, cells2, cells5" in err
+    assert len(err.splitlines()) == 1

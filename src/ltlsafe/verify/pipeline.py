@@ -301,6 +301,25 @@ def _named(facts: _RunFacts, abstraction: str) -> str | None:
     return named.get(abstraction) if isinstance(abstraction, str) else None
 
 
+def _abstraction_form(facts: _RunFacts, abstraction: Any) -> Any:
+    """The abstraction to build: a profile's name resolved to its form, else as given.
+
+    Raises:
+        ConfigError: an unknown form; the message also lists the environment's names.
+    """
+    from ltlsafe.verify.abstraction import parse_abstraction
+
+    form = _named(facts, abstraction) or abstraction
+    try:
+        parse_abstraction(form)
+    except ConfigError as exc:
+        names = ", ".join(facts.profile.abstractions) if facts.profile else ""
+        if not names:
+            raise
+        raise ConfigError(f"{exc}; or a name of {facts.env}'s: {names}") from None
+    return form
+
+
 def _atoms(facts: _RunFacts) -> tuple[str, ...] | None:
     """The spec's atoms (for the ``labels`` abstraction), or ``None`` when it does not compile."""
     if not facts.spec:
@@ -439,7 +458,7 @@ def _trajectory_chain(
     profile = facts.profile
     built = build_dtmc_from_trajectories(
         facts.trajectories,
-        _named(facts, abstraction) or abstraction,
+        _abstraction_form(facts, abstraction),
         atoms=_atoms(facts),
         validate=False,
         rewards=profile.rewards if profile else None,
