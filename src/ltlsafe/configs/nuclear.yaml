@@ -1,9 +1,10 @@
 # Nuclear Plant Robot (paper §5): 5 x 5 timesteps x learning rates with the constraint
 # G !exceed (Tables 3-4), and the same grid without it for comparison.
 experiment: nuclear
-description: "Nuclear Plant, G !exceed: timesteps {20k..100k} x lr {2e-4..1e-3}, with and without the constraint"
+description: "Nuclear Plant (hub layout), G !exceed: timesteps {20k..100k} x lr {2e-4..1e-3}, with and without the constraint"
 base:
   env: nuclear
+  env_options: {layout: hub}  # the hub variant (docs/nuclear.md), where G !exceed costs steps: the paper's grid never exceeds at the optimum
   spec: "G !exceed"
   progress_bar: false
   tensorboard: false

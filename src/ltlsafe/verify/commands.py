@@ -15,7 +15,7 @@ BACKEND_CHOICES = (*BACKENDS, "all")
 
 
 def register(subparsers: Any) -> None:
-    """Add the ``verify`` sub-command (and ``mc`` from :mod:`ltlsafe.verify.mc_command`)."""
+    """Add ``verify`` (and ``mc``, ``optimal`` from their ``*_command`` modules)."""
     p = subparsers.add_parser(
         "verify",
         help="model-check a run: DTMC from trajectories (and the exact induced DTMC)",
@@ -80,8 +80,10 @@ def register(subparsers: Any) -> None:
     _add_fresh_arguments(p)
     p.set_defaults(handler=_handle)
     from ltlsafe.verify.mc_command import register_mc
+    from ltlsafe.verify.optimal_command import register_optimal
 
     register_mc(subparsers)
+    register_optimal(subparsers)
 
 
 def _add_fresh_arguments(p: argparse.ArgumentParser) -> None:

@@ -1,6 +1,8 @@
 """The Nuclear Plant Robot's exact transition model (the one source of its dynamics).
 
-Six rooms in a 2 x 3 grid; room 4 (bottom left) has high radiation::
+Six rooms in a 2 x 3 grid (the default ``layout``; the ``hub`` layout, room 4 as the hub
+of a plus, is in :mod:`ltlsafe.envs.nuclear.layout`); room 4 (bottom left) has high
+radiation::
 
     +-----+-----+-----+
     |  1  |  2  |  3  |
@@ -38,9 +40,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from ltlsafe.envs.nuclear.layout import LAYOUTS, Layout
 from ltlsafe.envs.options import (
     ActionError,
     EnvOptions,
+    check_choice,
     check_int_range,
     check_non_negative,
     check_probability,
@@ -52,8 +56,9 @@ N_ROOMS = 6
 RADIATION_ROOM = 4
 ACTION_NAMES = ("stay", "up", "down", "left", "right")
 N_ACTIONS = len(ACTION_NAMES)
-#: Room numbers laid out as drawn in the module docstring (row 0 is the top row).
-GRID = ((1, 2, 3), (4, 5, 6))
+#: Room numbers of the default layout as drawn in the module docstring (row 0 is the top
+#: row); the other layouts are in :mod:`ltlsafe.envs.nuclear.layout`.
+GRID = LAYOUTS["grid"].cells
 STATE_FIELDS = (
     "room_0",
     "room_1",
@@ -71,24 +76,12 @@ _VISITS = slice(2, 2 + N_ROOMS)
 _R4 = slice(2 + N_ROOMS, 2 + N_ROOMS + N_ROBOTS)
 
 
-def _next_room_table() -> np.ndarray:
-    # next_room[room, action]; index 0 is unused so rooms index directly.
-    table = np.zeros((N_ROOMS + 1, N_ACTIONS), dtype=np.int64)
-    moves = {0: (0, 0), 1: (-1, 0), 2: (1, 0), 3: (0, -1), 4: (0, 1)}
-    for r, row in enumerate(GRID):
-        for c, room in enumerate(row):
-            for a, (dr, dc) in moves.items():
-                rr, cc = r + dr, c + dc
-                inside = 0 <= rr < len(GRID) and 0 <= cc < len(row)
-                table[room, a] = GRID[rr][cc] if inside else room
-    return table
-
-
-NEXT_ROOM = _next_room_table()
+#: The default layout's move table, ``NEXT_ROOM[room, action]`` (row 0 unused); a model's
+#: own table (its ``layout`` option) is ``model.next_room``.
+NEXT_ROOM = LAYOUTS["grid"].next_room_table()
 #: dtype of state arrays: every field is a small count (options cap them at 51), and int8
 #: arrays make the batched transition memory-light (the cost at 10^5..10^6 rows).
 STATE_DTYPE = np.int8
-_NEXT_FLAT = NEXT_ROOM.reshape(-1).astype(STATE_DTYPE)  # indexed by room * N_ACTIONS + action
 _ROOM_IDS = np.arange(1, N_ROOMS + 1, dtype=STATE_DTYPE)
 
 
@@ -113,6 +106,9 @@ class NuclearPlantOptions(EnvOptions):
         battery_penalty: reward subtracted per battery unit used (a move costs 0.1 reward
             by default).
         max_steps: step limit of sampled episodes (truncation); not part of the model.
+        layout: where the rooms are and which share a door (:data:`LAYOUTS`): ``grid``, the
+            paper's 2 x 3 plant, or ``hub``, room 4 as the hub every trip between the other
+            rooms' wings crosses (:mod:`ltlsafe.envs.nuclear.layout`).
     """
 
     move_failure_prob: float = 0.1
@@ -125,9 +121,11 @@ class NuclearPlantOptions(EnvOptions):
     move_battery: float = 1.0
     battery_penalty: float = 0.1
     max_steps: int = 200
+    layout: str = "grid"
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first impossible option."""
+        check_choice(self, "layout", tuple(LAYOUTS))
         check_probability(self, "move_failure_prob")
         check_int_range(self, "visit_target", 1, 50)
         check_int_range(self, "room4_limit", 0, 50)
@@ -198,6 +196,11 @@ class NuclearPlantModel:
             (a0, a1) for a0 in range(N_ACTIONS) for a1 in range(N_ACTIONS)
         ]
         self._r4_cap = o.room4_limit + 1
+        #: The layout and its move table ``next_room[room, action]`` (row 0 unused).
+        self.layout: Layout = LAYOUTS[o.layout]
+        self.next_room = self.layout.next_room_table()
+        # indexed by room * N_ACTIONS + action
+        self._next_flat = self.next_room.reshape(-1).astype(STATE_DTYPE)
         # Mixed radix of each state field (the last field varies fastest in the index).
         self.radices = np.array(
             [N_ROOMS, N_ROOMS] + [o.visit_target + 1] * N_ROOMS + [self._r4_cap + 1] * N_ROBOTS,
@@ -258,7 +261,7 @@ class NuclearPlantModel:
         ``1 - move_failure_prob`` for a move through a door, 1 for stay, a wall or any action
         in a completed (absorbing) state.
         """
-        moves = NEXT_ROOM[states[:, :2], actions] != states[:, :2]
+        moves = self.next_room[states[:, :2], actions] != states[:, :2]
         moves &= ~self.is_terminal_batch(states)[:, None]
         return np.where(moves, 1.0 - float(self.options.move_failure_prob), 1.0)
 
@@ -279,7 +282,7 @@ class NuclearPlantModel:
         terminal = self.is_terminal_batch(states)
         rooms = states[:, :2]
         go = success & ~terminal[:, None]
-        new_rooms = np.where(go, _NEXT_FLAT[rooms * N_ACTIONS + actions], rooms)
+        new_rooms = np.where(go, self._next_flat[rooms * N_ACTIONS + actions], rooms)
         moved = new_rooms != rooms
         # Visit increments as one-hot rows rather than a scatter-add: both robots may
         # enter the same room in one step, and this counts both.
@@ -368,7 +371,9 @@ class NuclearPlantModel:
         mats = []
         for robot in range(N_ROBOTS):
             room = states[:, robot].astype(np.int64)
-            valid = (NEXT_ROOM[room[:, None], acts[None, :]] != room[:, None]) & ~terminal[:, None]
+            valid = (self.next_room[room[:, None], acts[None, :]] != room[:, None]) & ~terminal[
+                :, None
+            ]
             m = np.zeros((b, N_ACTIONS, N_ACTIONS))
             m[:, acts, acts] = np.where(valid, p_ok, 0.0)
             m[:, :, 0] += np.where(valid, 1.0 - p_ok, 1.0)

@@ -1,7 +1,8 @@
 """Pictures of the Nuclear Plant Robot: one state as an RGB array / PNG, an episode as a GIF.
 
 Drawn with Pillow (no matplotlib figure per frame, so ``render()`` stays cheap). The six
-rooms appear as in ``docs/nuclear.md`` (2 x 3 grid, doors between neighbours), room 4 tinted
+rooms appear as in ``docs/nuclear.md`` (the options' ``layout``: the 2 x 3 grid, or the
+hub plus; a gap in a shared wall is a door), room 4 tinted
 and marked with a radiation trefoil; each room shows its visit count as pips out of
 ``visit_target``; the robots are coloured discs (robot 0 blue, robot 1 orange); the header
 shows the step and each robot's room-4 entries against the ``exceed`` limit.
@@ -15,12 +16,13 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from PIL import Image, ImageDraw
 
+from ltlsafe.envs.nuclear.layout import LAYOUTS
 from ltlsafe.envs.nuclear.model import (
-    GRID,
     N_ROBOTS,
     RADIATION_ROOM,
     NuclearPlantOptions,
@@ -49,6 +51,30 @@ def _trefoil(draw: ImageDraw.ImageDraw, cx: float, cy: float, r: float) -> None:
     draw.ellipse((cx - dot, cy - dot, cx + dot, cy + dot), fill=(20, 20, 20))
 
 
+def _room(
+    draw: ImageDraw.ImageDraw,
+    corner: tuple[float, float],
+    cell: int,
+    room: int,
+    visits: int,
+    target: int,
+    font: Any,
+) -> None:
+    """One room: floor, walls, name, the trefoil of room 4 and its visit pips."""
+    x0, y0 = corner
+    floor = _RADIATION_FLOOR if room == RADIATION_ROOM else _FLOOR
+    draw.rectangle((x0, y0, x0 + cell, y0 + cell), fill=floor, outline=_WALL, width=3)
+    draw.text((x0 + 8, y0 + 6), f"room {room}", fill=(0, 0, 0), font=font)
+    if room == RADIATION_ROOM:
+        _trefoil(draw, x0 + cell - cell * 0.16, y0 + cell * 0.16, cell * 0.11)
+    # Visit pips: one per visit up to the target (the count is capped there).
+    pip = max(4.0, min(cell / (2.5 * target + 1), cell / 10))
+    for k in range(target):
+        px = x0 + 10 + k * 2.5 * pip
+        py = y0 + cell - 10 - 2 * pip
+        draw.ellipse((px, py, px + 2 * pip, py + 2 * pip), fill=_PIP_ON if k < visits else _PIP_OFF)
+
+
 def render_state(
     state: Sequence[int] | np.ndarray,
     options: NuclearPlantOptions | None = None,
@@ -70,49 +96,30 @@ def render_state(
     o = options if options is not None else NuclearPlantOptions()
     s = [int(v) for v in state]
     rooms, visits, r4 = s[:2], s[2:8], s[8:10]
-    n_rows, n_cols = len(GRID), len(GRID[0])
+    layout = LAYOUTS[o.layout]
+    n_rows, n_cols = len(layout.cells), max(len(row) for row in layout.cells)
     width, height = n_cols * cell, _HEADER + n_rows * cell
     img = Image.new("RGB", (width, height), (255, 255, 255))
     draw = ImageDraw.Draw(img)
     big, small = default_font(max(12, cell // 7)), default_font(max(10, cell // 11))
     centres: dict[int, tuple[float, float]] = {}
-    for r, row in enumerate(GRID):
+    for r, row in enumerate(layout.cells):
         for c, room in enumerate(row):
+            if not room:  # a cell without a room stays blank
+                continue
             x0, y0 = c * cell, _HEADER + r * cell
             centres[room] = (x0 + cell / 2, y0 + cell / 2)
-            floor = _RADIATION_FLOOR if room == RADIATION_ROOM else _FLOOR
-            draw.rectangle((x0, y0, x0 + cell, y0 + cell), fill=floor, outline=_WALL, width=3)
-            draw.text((x0 + 8, y0 + 6), f"room {room}", fill=(0, 0, 0), font=big)
-            if room == RADIATION_ROOM:
-                _trefoil(draw, x0 + cell - cell * 0.16, y0 + cell * 0.16, cell * 0.11)
-            # Visit pips: one per visit up to the target (the count is capped there).
-            n = visits[room - 1]
-            pip = max(4.0, min(cell / (2.5 * o.visit_target + 1), cell / 10))
-            for k in range(o.visit_target):
-                px = x0 + 10 + k * 2.5 * pip
-                py = y0 + cell - 10 - 2 * pip
-                draw.ellipse(
-                    (px, py, px + 2 * pip, py + 2 * pip), fill=_PIP_ON if k < n else _PIP_OFF
-                )
-    # Doors: gaps in the shared walls (every pair of grid neighbours is connected).
+            _room(draw, (x0, y0), cell, room, visits[room - 1], o.visit_target, big)
+    # Doors: gaps in the walls the layout's doors pass through.
     door = cell * 0.3
-    for r in range(n_rows):
-        for c in range(n_cols):
-            x0, y0 = c * cell, _HEADER + r * cell
-            if c + 1 < n_cols:
-                xm = x0 + cell
-                draw.line(
-                    (xm, y0 + cell / 2 - door / 2, xm, y0 + cell / 2 + door / 2),
-                    fill=_FLOOR,
-                    width=5,
-                )
-            if r + 1 < n_rows:
-                ym = y0 + cell
-                draw.line(
-                    (x0 + cell / 2 - door / 2, ym, x0 + cell / 2 + door / 2, ym),
-                    fill=_FLOOR,
-                    width=5,
-                )
+    for a, b in sorted(layout.doors):
+        (ra, ca), (rb, cb) = layout.position(a), layout.position(b)
+        xm = (max(ca, cb) if ca != cb else ca + 0.5) * cell
+        ym = _HEADER + (max(ra, rb) if ra != rb else ra + 0.5) * cell
+        if ca != cb:  # side by side: a gap in the vertical wall between them
+            draw.line((xm, ym - door / 2, xm, ym + door / 2), fill=_FLOOR, width=5)
+        else:
+            draw.line((xm - door / 2, ym, xm + door / 2, ym), fill=_FLOOR, width=5)
     radius = cell * 0.13
     for robot in range(N_ROBOTS):
         cx, cy = centres[rooms[robot]]
