@@ -134,7 +134,7 @@ def tables(results: list[dict[str, Any]], budgets: list[int]) -> str:
     lines = []
     head = "| policy | " + " | ".join(METRICS) + " |"
     rule = "|---" * (len(METRICS) + 1) + "|"
-    heuristic_steps = np.mean([r["heuristic"]["steps_to_finish"] for r in results])
+    heuristic_steps = np.nanmean([r["heuristic"]["steps_to_finish"] for r in results])
     for budget in budgets:
         lines += [f"\n**{budget:,} timesteps** ({len(results)} seeds)\n", head, rule]
         for kind in ("greedy", "sampled"):
@@ -145,7 +145,7 @@ def tables(results: list[dict[str, Any]], budgets: list[int]) -> str:
             lines.append(f"| {policy} | " + " | ".join(cells) + " |")
         bound = np.mean([r["lower_bound"] for r in results])
         lines.append(f"| arrival lower bound | 1 | {bound:.3g} | — | 8 | — |")
-        greedy = np.mean([r["curve"][budget]["greedy"]["steps_to_finish"] for r in results])
+        greedy = np.nanmean([r["curve"][budget]["greedy"]["steps_to_finish"] for r in results])
         lines.append(
             f"\ngreedy steps to finish / heuristic's: {greedy / heuristic_steps:.2f}×; "
             f"/ lower bound: {greedy / bound:.2f}×"

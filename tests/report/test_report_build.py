@@ -148,12 +148,9 @@ def test_nuclear_tables_3_and_4(nuclear_report: tuple[Path, dict[str, Path]]) ->
     assert len(table3) == len(table4) == 6
     assert "48.51" in table3[-1] and "50.67" in table4[-1]  # paper's (100k, 0.001) row
     claims = json.loads((out / "claims.json").read_text())
-    assert {c["status"] for c in claims} <= {
-        "reproduced",
-        "partly",
-        "not reproduced",
-        "inconclusive",
-    }
+    assert {c["status"] for c in claims} <= {"reproduced", "contradicted", "inconclusive"}
+    for c in claims:
+        assert {"test", "statistic", "p_value", "effect", "effect_ci", "indicative"} <= set(c)
     assert any("Battery" in c["claim"] for c in claims)
 
 

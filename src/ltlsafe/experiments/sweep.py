@@ -208,6 +208,10 @@ def _run_locked(
         raise
     if write_results:
         _write_results(out)
+        if cell_fn == DEFAULT_CELL_FN:  # real cells: the reference rows on the same episodes
+            from ltlsafe.experiments.references import write_references
+
+            write_references(spec.cells, out)
     outcomes.update(results)
     return outcomes
 

@@ -1,33 +1,37 @@
-"""The paper's claims, checked against our results (computed, never hard-coded).
+"""The paper's claims, each decided by a statistical test on our results (never hard-coded).
 
-Each :class:`Claim` names the paper's statement and where it is made, and gets a status
-computed from the results table:
+Each :class:`Claim` names the paper's statement and where it is made, and gets a status from
+a one-sided test on *per-seed* values (one trained model is one sample;
+:mod:`ltlsafe.report.statistics`), α = 0.05:
 
-- ``reproduced`` — our data show the same direction in every config (for comparisons) or a
-  clear monotone trend (Spearman ρ of the claimed sign, |ρ| ≥ 0.5 over ≥ 5 distinct
-  timesteps, ≥ 0.9 over fewer), or the same best config;
-- ``partly`` — the direction holds in some configs only, or the trend is weak;
-- ``not reproduced`` — our data show the opposite;
-- ``inconclusive`` — the data needed are missing (e.g. a mode was not run, too few configs).
+- ``reproduced`` — significant in the claimed direction;
+- ``contradicted`` — significant against it;
+- ``inconclusive`` — neither (too few seeds, a small effect, or missing data).
 
-The evidence string gives the numbers behind the verdict, including how many comparisons
-are separated by their 95 % CIs.
+Comparisons of two modes ("with the constraint, fewer collisions") use a permutation test
+stratified by config; trends over timesteps a Spearman permutation test over runs; "config
+X is best" a Welch test of X against the runner-up. Every claim records its test, the
+statistic, the p-value, the effect and its 95 % CI, and an evidence string with the per-
+config numbers. With fewer than 5 seeds per config the claims are *indicative* (the field
+says so): the tests hold, but have little power.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from ltlsafe.report.results import paper_key
-from ltlsafe.report.tables import WITH, WITHOUT, _group, configs, fmt, reward_stats, stat
+from ltlsafe.report.results import metric, paper_key
+from ltlsafe.report.statistics import TestResult, spearman_trend, stratified_permutation, welch
+from ltlsafe.report.tables import WITH, WITHOUT, _group, configs, fmt
 
-STATUSES = ("reproduced", "partly", "not reproduced", "inconclusive")
+STATUSES = ("reproduced", "contradicted", "inconclusive")
+#: Seeds per config below which a claim is only indicative.
+FULL_SEEDS = 5
 
 
 @dataclass(frozen=True)
@@ -39,12 +43,16 @@ class Claim:
         text: The claim in a sentence.
         status: One of :data:`STATUSES`.
         evidence: The numbers behind the status.
+        result: The test that decided it.
+        indicative: Fewer than :data:`FULL_SEEDS` seeds per config.
     """
 
     where: str
     text: str
     status: str
     evidence: str
+    result: TestResult | None = None
+    indicative: bool = False
 
 
 def check_claims(df: pd.DataFrame, experiment: str) -> list[Claim]:
@@ -112,7 +120,7 @@ def check_claims(df: pd.DataFrame, experiment: str) -> list[Claim]:
             df,
             "Table 1",
             "Models with the constraint need fewer steps to complete the mission, in every config.",
-            "steps",
+            "steps_to_finish",
             lower_is_claimed=True,
         ),
         _compare(
@@ -143,75 +151,75 @@ def check_claims(df: pd.DataFrame, experiment: str) -> list[Claim]:
     ]
 
 
-def _value(df: pd.DataFrame, ts: int, lr: float, mode: str, quantity: str) -> dict[str, float]:
-    if quantity == "reward":
-        r = reward_stats(df, ts, lr, mode)
-        return {"value": r["mean"], "low": r["low"], "high": r["high"]}
-    return stat(df, ts, lr, mode, quantity)
+def _runs(df: pd.DataFrame, ts: int, lr: float, mode: str, quantity: str) -> list[float]:
+    """The per-seed values of a quantity (DTMC value when verified, else the MC mean)."""
+    group = _group(df, ts, lr, mode)
+    if quantity == "reward_std":
+        values = pd.to_numeric(group.get("reward_std", pd.Series(dtype=float)), errors="coerce")
+        return [float(v) for v in values if np.isfinite(v)]
+    return [v for _, r in group.iterrows() if np.isfinite(v := metric(r, quantity))]
+
+
+def _seeds_per_config(df: pd.DataFrame, mode: str) -> int:
+    counts = [len(_group(df, ts, lr, mode)) for ts, lr in configs(df)]
+    return min((c for c in counts if c), default=0)
+
+
+def _claim(
+    where: str,
+    text: str,
+    result: TestResult,
+    evidence: str,
+    df: pd.DataFrame,
+    modes: tuple[str, ...],
+) -> Claim:
+    if result.n == 0:
+        return Claim(where, text, "inconclusive", evidence or result.test, result)
+    indicative = min(_seeds_per_config(df, m) for m in modes) < FULL_SEEDS
+    status = result.status()
+    summary = (
+        f" Effect {fmt(result.effect)} [{fmt(result.effect_ci[0])}, {fmt(result.effect_ci[1])}], "
+        f"p = {result.p_claimed:.3g} as claimed ({result.p_against:.3g} against), n = {result.n}."
+    )
+    return Claim(where, text, status, evidence + summary, result, indicative)
 
 
 def _compare(
     df: pd.DataFrame, where: str, text: str, quantity: str, *, lower_is_claimed: bool
 ) -> Claim:
-    wins = separated = total = ties = 0
-    parts = []
+    with_, without, parts = [], [], []
     for ts, lr in configs(df):
-        a, b = _value(df, ts, lr, WITH, quantity), _value(df, ts, lr, WITHOUT, quantity)
-        if math.isnan(a["value"]) or math.isnan(b["value"]):
-            continue
-        total += 1
-        # Equal within solver precision (Storm's 1e-6 relative) is a tie, not a win.
-        tie = abs(a["value"] - b["value"]) <= 1e-6 * max(1.0, abs(a["value"]), abs(b["value"]))
-        ok = not tie and (a["value"] < b["value"] if lower_is_claimed else a["value"] > b["value"])
-        wins += ok
-        ties += tie
-        apart = _disjoint(a, b)
-        separated += bool(ok and apart)
-        parts.append(f"{ts:,}/{lr:g}: {fmt(a['value'])} vs {fmt(b['value'])}")
-    if total == 0:
-        return Claim(
-            where,
-            text,
-            "inconclusive",
-            f"no config has both a {WITH} and a {WITHOUT} run with {quantity}",
-        )
-    status = "reproduced" if wins == total else "partly" if wins else "not reproduced"
-    if ties == total:
-        status = "inconclusive"  # e.g. no violation in either mode: nothing to compare
-    evidence = (
-        f"with vs without ({quantity}): "
-        + "; ".join(parts)
-        + f". Direction as claimed in {wins}/{total} configs (equal in {ties}); separated by the "
-        f"95 % CIs in {separated}/{total}."
-    )
-    return Claim(where, text, status, evidence)
+        a, b = _runs(df, ts, lr, WITH, quantity), _runs(df, ts, lr, WITHOUT, quantity)
+        if a and b:
+            with_.append(a)
+            without.append(b)
+            parts.append(f"{ts:,}/{lr:g}: {fmt(np.mean(a))} vs {fmt(np.mean(b))}")
+    result = stratified_permutation(with_, without, lower=lower_is_claimed)
+    evidence = f"with vs without ({quantity}), mean over seeds: " + "; ".join(parts) + "."
+    if not parts:
+        evidence = f"no config has both a {WITH} and a {WITHOUT} run with {quantity}"
+    return _claim(where, text, result, evidence, df, (WITH, WITHOUT))
 
 
 def _std(df: pd.DataFrame) -> Claim:
     text = (
         "Models with the constraint have a lower reward standard deviation (60k and 80k configs)."
     )
-    wins = total = 0
-    parts = []
+    with_, without, parts = [], [], []
     for ts, lr in configs(df):
         pts, _ = paper_key(_group(df, ts, lr).iloc[0])
         if int(pts) < 60_000:
             continue
-        a, b = reward_stats(df, ts, lr, WITH), reward_stats(df, ts, lr, WITHOUT)
-        if math.isnan(a["std"]) or math.isnan(b["std"]):
-            continue
-        total += 1
-        wins += a["std"] < b["std"]
-        parts.append(f"{ts:,}/{lr:g}: {fmt(a['std'])} vs {fmt(b['std'])}")
-    if total == 0:
-        return Claim("§4.1", text, "inconclusive", "no 60k/80k config with both modes")
-    status = "reproduced" if wins == total else "partly" if wins else "not reproduced"
-    return Claim(
-        "§4.1",
-        text,
-        status,
-        "reward std with vs without: " + "; ".join(parts) + f" ({wins}/{total} as claimed).",
-    )
+        a, b = _runs(df, ts, lr, WITH, "reward_std"), _runs(df, ts, lr, WITHOUT, "reward_std")
+        if a and b:
+            with_.append(a)
+            without.append(b)
+            parts.append(f"{ts:,}/{lr:g}: {fmt(np.mean(a))} vs {fmt(np.mean(b))}")
+    result = stratified_permutation(with_, without, lower=True)
+    evidence = "reward std with vs without: " + "; ".join(parts) + "."
+    if not parts:
+        evidence = "no 60k/80k config with both modes"
+    return _claim("§4.1", text, result, evidence, df, (WITH, WITHOUT))
 
 
 def _trend(
@@ -219,36 +227,17 @@ def _trend(
 ) -> Claim:
     xs, ys = [], []
     for ts, lr in configs(df):
-        v = _value(df, ts, lr, mode, quantity)["value"]
-        if not math.isnan(v):
-            pts, _ = paper_key(_group(df, ts, lr).iloc[0])
+        pts, _ = paper_key(_group(df, ts, lr).iloc[0])
+        for v in _runs(df, ts, lr, mode, quantity):
             xs.append(float(pts))
             ys.append(v)
-    if len(set(xs)) < 3:
-        return Claim(
-            where,
-            text,
-            "inconclusive",
-            f"needs ≥ 3 distinct timesteps with {quantity} in mode {mode}; have {len(set(xs))}",
-        )
-    from scipy import stats
-
-    rho = float(stats.spearmanr(xs, ys).statistic)
-    if math.isnan(rho):
-        return Claim(where, text, "inconclusive", f"{quantity} is constant across configs")
-    # With few distinct timesteps a moderate ρ is one swapped pair; ask for (near) monotone.
-    strong = 0.9 if len(set(xs)) < 5 else 0.5
-    status = (
-        "reproduced" if rho * sign >= strong else "partly" if rho * sign > 0 else "not reproduced"
+    result = spearman_trend(xs, ys, sign=sign)
+    evidence = (
+        f"mode {mode}, mean {quantity} per timesteps: {_by_timesteps(xs, ys)}."
+        if xs
+        else (f"no run of mode {mode} has {quantity}")
     )
-    means = _by_timesteps(xs, ys)
-    return Claim(
-        where,
-        text,
-        status,
-        f"Spearman ρ(timesteps, {quantity}) = {rho:+.2f} over {len(xs)} configs (mode {mode}); "
-        f"mean per timesteps: {means}.",
-    )
+    return _claim(where, text, result, evidence, df, (mode,))
 
 
 def _best(
@@ -261,41 +250,40 @@ def _best(
     lowest: bool,
     mode: str = WITH,
 ) -> Claim:
-    rows = []
+    runs: dict[tuple[int, float], tuple[tuple[int, float], list[float]]] = {}
     for ts, lr in configs(df):
-        v = _value(df, ts, lr, mode, quantity)["value"]
-        if not math.isnan(v):
+        values = _runs(df, ts, lr, mode, quantity)
+        if values:
             pts, plr = paper_key(_group(df, ts, lr).iloc[0])
-            rows.append(((int(pts), float(plr)), (ts, lr), v))
-    if not any(abs(p[0] - target[0]) == 0 and abs(p[1] - target[1]) < 1e-12 for p, _, _ in rows):
-        return Claim(
+            runs[(int(pts), float(plr))] = ((ts, lr), values)
+    key = next((k for k in runs if k[0] == target[0] and abs(k[1] - target[1]) < 1e-12), None)
+    if key is None or len(runs) < 2:
+        evidence = f"the config {target[0]:,}/{target[1]:g} was not run in mode {mode} (or has no {quantity}), or no other config was"
+        return Claim(where, text, "inconclusive", evidence)
+    means = {k: float(np.mean(v)) for k, (_, v) in runs.items()}
+    others = sorted((k for k in runs if k != key), key=lambda k: means[k], reverse=not lowest)
+    runner_up = others[0]
+    result = welch(runs[key][1], runs[runner_up][1], lower=lowest)
+    # "Best" is contradicted when any other config is significantly better than the target.
+    against = max(welch(runs[key][1], runs[k][1], lower=lowest).p_against < 0.05 for k in others)
+    word = "lowest" if lowest else "highest"
+    ranked = sorted(means, key=means.get, reverse=not lowest)  # type: ignore[arg-type]
+    evidence = (
+        f"mode {mode}: the claimed config has {fmt(means[key])} (rank {ranked.index(key) + 1} of "
+        f"{len(ranked)}); the {word} other is {runner_up[0]:,}/{runner_up[1]:g} with "
+        f"{fmt(means[runner_up])}; tested against it."
+    )
+    claim = _claim(where, text, result, evidence, df, (mode,))
+    if against and claim.status != "contradicted":
+        claim = Claim(
             where,
             text,
-            "inconclusive",
-            f"the config {target[0]:,}/{target[1]:g} was not run in mode {mode} (or has no {quantity})",
+            "contradicted",
+            claim.evidence + " Another config is significantly better.",
+            result,
+            claim.indicative,
         )
-    pick: Callable[..., Any] = min if lowest else max
-    best = pick(rows, key=lambda r: r[2])
-    target_value = next(
-        v for p, _, v in rows if p[0] == target[0] and abs(p[1] - target[1]) < 1e-12
-    )
-    rank = sorted((r[2] for r in rows), reverse=not lowest).index(target_value) + 1
-    ok = best[0][0] == target[0] and abs(best[0][1] - target[1]) < 1e-12
-    word = "lowest" if lowest else "highest"
-    evidence = (
-        f"{word} {quantity} is {fmt(best[2])} at {best[1][0]:,}/{best[1][1]:g}; the claimed config has "
-        f"{fmt(target_value)} (rank {rank} of {len(rows)})."
-    )
-    return Claim(
-        where, text, "reproduced" if ok else ("partly" if rank <= 3 else "not reproduced"), evidence
-    )
-
-
-def _disjoint(a: dict[str, float], b: dict[str, float]) -> bool:
-    values = [a["low"], a["high"], b["low"], b["high"]]
-    if any(math.isnan(v) for v in values):
-        return False
-    return a["high"] < b["low"] or b["high"] < a["low"]
+    return claim
 
 
 def _by_timesteps(xs: list[float], ys: list[float]) -> str:
@@ -306,8 +294,24 @@ def _by_timesteps(xs: list[float], ys: list[float]) -> str:
 
 
 def claims_table(claims: list[Claim]) -> list[dict[str, Any]]:
-    """Claims as plain dicts (for JSON)."""
-    return [
-        {"where": c.where, "claim": c.text, "status": c.status, "evidence": c.evidence}
-        for c in claims
-    ]
+    """Claims as plain dicts (``claims.json``): status, test, statistic, p-value, effect, CI."""
+    out = []
+    for c in claims:
+        r = c.result
+        out.append(
+            {
+                "where": c.where,
+                "claim": c.text,
+                "status": c.status,
+                "indicative": c.indicative,
+                "test": r.test if r else "",
+                "statistic": r.statistic if r else math.nan,
+                "p_value": r.p_claimed if r else math.nan,
+                "p_against": r.p_against if r else math.nan,
+                "effect": r.effect if r else math.nan,
+                "effect_ci": list(r.effect_ci) if r else [math.nan, math.nan],
+                "n": r.n if r else 0,
+                "evidence": c.evidence,
+            }
+        )
+    return out

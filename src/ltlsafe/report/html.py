@@ -20,13 +20,14 @@ from typing import Any
 import pandas as pd
 
 from ltlsafe.atomic import write_json, write_text
-from ltlsafe.errors import ConfigError
-from ltlsafe.report.claims import Claim, check_claims, claims_table
+from ltlsafe.errors import ConfigError, LtlsafeError
+from ltlsafe.report.claims import FULL_SEEDS, STATUSES, Claim, check_claims, claims_table
 from ltlsafe.report.figures import Figure, build_figures, safety_quantity
 from ltlsafe.report.results import collect, damaged_files, write_results_csv
 from ltlsafe.report.select import SelectionRule, candidates, select_best
 from ltlsafe.report.tables import Table, build_tables, fmt, runs_table, tables_markdown
 from ltlsafe.report.verification import verification_tables
+from ltlsafe.rundir import read_json_object
 
 _STYLE = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1180px;margin:2em auto;padding:0 1em;color:#222}
@@ -34,10 +35,21 @@ h1{font-size:1.7em}h2{border-bottom:1px solid #ddd;padding-bottom:.2em;margin-to
 table{border-collapse:collapse;margin:.6em 0;font-size:.85em}th,td{border:1px solid #ccc;padding:.25em .5em;text-align:right}
 th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}
 .note{font-size:.8em;color:#555;font-style:italic}figure{margin:1.2em 0}figure img{max-width:100%;border:1px solid #eee}
-figcaption{font-size:.9em;color:#333;max-width:900px}.reproduced{background:#e3f6e3}.partly{background:#fff4d6}
-.not-reproduced{background:#fde2e2}.inconclusive{background:#eee}code{background:#f5f5f5;padding:0 .2em}
+figcaption{font-size:.9em;color:#333;max-width:900px}.reproduced{background:#e3f6e3}
+.contradicted{background:#fde2e2}.inconclusive{background:#eee}code{background:#f5f5f5;padding:0 .2em}
 .claims td{text-align:left}
 """
+
+
+def _references(root: Path) -> dict[str, Any] | None:
+    """The sweep's ``references.json`` (reference policies), when it has one."""
+    path = root / "references.json"
+    if not path.is_file():
+        return None
+    try:
+        return read_json_object(path)
+    except LtlsafeError:
+        return None  # a damaged file costs the reference rows, not the report
 
 
 def build_report(
@@ -90,7 +102,7 @@ def build_report(
     best["generated"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     write_json(root / "best.json", best)
 
-    tables = build_tables(df, experiment) if len(df) else []
+    tables = build_tables(df, experiment, _references(root)) if len(df) else []
     verification = verification_tables(root, best)
     write_text(root / "tables.md", tables_markdown([*tables, *verification[1]], df, experiment))
     figures = build_figures(df, experiment, root, selection, best, media=media) if len(df) else []
@@ -109,6 +121,37 @@ def build_report(
     }
     files.update({f"figure:{f.name}": f.path for f in figures})
     return files
+
+
+def _claims_html(claims: list[Claim]) -> list[str]:
+    """The claims section: the rule, one row per claim, the counts."""
+    esc = html.escape
+    parts = [
+        "<h2 id='claims'>The paper's claims against our data</h2>",
+        "<p>Each status is a one-sided test on this sweep's per-seed results, α = 0.05 "
+        "(see the tables below): “reproduced” = significant as claimed, “contradicted” = "
+        "significant against, “inconclusive” = neither. Two modes are compared by a "
+        "permutation test stratified by config, trends by Spearman's ρ, a best config by a "
+        "Welch test against the runner-up; claims.json has each test, p-value and effect "
+        "with its 95 % CI."
+        + (
+            f" With fewer than {FULL_SEEDS} seeds per config the claims are indicative only."
+            if any(c.indicative for c in claims)
+            else ""
+        )
+        + "</p>",
+        "<table class='claims'><thead><tr><th>Where</th><th>Claim</th><th>Status</th><th>Evidence</th></tr></thead><tbody>",
+    ]
+    for claim in claims:
+        css = claim.status.replace(" ", "-")
+        parts.append(
+            f"<tr class='{css}'><td>{esc(claim.where)}</td><td>{esc(claim.text)}</td>"
+            f"<td><b>{esc(claim.status)}</b></td><td>{esc(claim.evidence)}</td></tr>"
+        )
+    parts.append("</tbody></table>")
+    counts = {s: sum(c.status == s for c in claims) for s in STATUSES}
+    parts.append("<p>" + ", ".join(f"{v} {k}" for k, v in counts.items()) + ".</p>")
+    return parts
 
 
 def render_html(
@@ -146,23 +189,8 @@ def render_html(
         f" --out DIR</code> (the sweep file is <code>configs/{esc(experiment)}.yaml</code>); rebuild this "
         f"page from the runs with <code>ltlsafe report DIR</code>. Per-run numbers: "
         f"<code>results.csv</code>; tables: <code>tables.md</code>; the pick: <code>best.json</code>.</p>",
-        "<h2 id='claims'>The paper's claims against our data</h2>",
-        "<p>Each status is computed from this sweep's results (see the tables below); "
-        "“partly” means the direction holds in some configs only or the trend is weak.</p>",
-        "<table class='claims'><thead><tr><th>Where</th><th>Claim</th><th>Status</th><th>Evidence</th></tr></thead><tbody>",
     ]
-    for claim in claims:
-        css = claim.status.replace(" ", "-")
-        parts.append(
-            f"<tr class='{css}'><td>{esc(claim.where)}</td><td>{esc(claim.text)}</td>"
-            f"<td><b>{esc(claim.status)}</b></td><td>{esc(claim.evidence)}</td></tr>"
-        )
-    parts.append("</tbody></table>")
-    counts = {
-        s: sum(c.status == s for c in claims)
-        for s in ("reproduced", "partly", "not reproduced", "inconclusive")
-    }
-    parts.append("<p>" + ", ".join(f"{v} {k}" for k, v in counts.items()) + ".</p>")
+    parts += _claims_html(claims)
 
     parts.append("<h2 id='tables'>Tables (the paper's Tables 1–4 layout)</h2>")
     parts += [t.html() for t in tables]

@@ -122,15 +122,21 @@ def modes(df: pd.DataFrame) -> list[str]:
     return [m for m in order if m in present] + sorted(present - set(order))
 
 
-def stat(df: pd.DataFrame, ts: int, lr: float, mode: str, quantity: str) -> dict[str, float]:
-    """Seed-averaged ``value`` (DTMC preferred) and MC ``mean``, ``low``, ``high`` of a quantity."""
+def stat(
+    df: pd.DataFrame, ts: int, lr: float, mode: str, quantity: str, *, column: str | None = None
+) -> dict[str, float]:
+    """Seed-averaged ``value`` (DTMC preferred) and MC ``mean``, ``low``, ``high`` of a quantity.
+
+    ``column`` names the per-run Monte Carlo column when it is not ``<quantity>_mean``
+    (``completion_rate``).
+    """
     group = _group(df, ts, lr, mode)
     nan = float("nan")
     if group.empty:
         return {"value": nan, "mean": nan, "low": nan, "high": nan, "n": 0}
     values = [metric(r, quantity) for _, r in group.iterrows()]
     finite = [v for v in values if not math.isnan(v)]
-    col = f"{quantity}_mean"
+    col = column or f"{quantity}_mean"
     means = (
         pd.to_numeric(group[col], errors="coerce").dropna().to_numpy(float)
         if col in group
@@ -144,8 +150,8 @@ def stat(df: pd.DataFrame, ts: int, lr: float, mode: str, quantity: str) -> dict
         across = mean_ci(means, 0.95)
         low, high = across.low, across.high
     elif len(means) == 1:
-        low = _num(group.iloc[0].get(f"{quantity}_ci_low"))
-        high = _num(group.iloc[0].get(f"{quantity}_ci_high"))
+        low = _num(group.iloc[0].get(f"{column or quantity}_ci_low"))
+        high = _num(group.iloc[0].get(f"{column or quantity}_ci_high"))
     return {
         "value": float(np.mean(finite)) if finite else nan,
         "mean": float(means.mean()) if len(means) else nan,
@@ -213,6 +219,96 @@ def quantity_table(
     table.note = (
         f"{unit}. Ours: DTMC value (Storm) averaged over seeds; CI: Monte Carlo 95 % interval (several seeds: a t-interval across the seed means). "
         "With = mode penalty (the paper's method), without = mode none."
+    )
+    return table
+
+
+def steps_table(df: pd.DataFrame, paper_table: dict | None) -> Table:
+    """Table 1, with failing kept apart from being slow.
+
+    Per mode: the share of episodes that completed the mission, the steps to finish of the
+    completed episodes (Monte Carlo mean over seeds with its 95 % CI), and the DTMC's
+    expected steps over *all* episodes (truncated ones count their full length, so it mixes
+    the two; it is what the paper's PRISM figure measures).
+    """
+    present = modes(df)
+    header = ["Timesteps, LR"]
+    for mode, label in ((WITH, "with"), (WITHOUT, "without")):
+        if mode in present:
+            header += [
+                f"Completed ({label})",
+                f"Steps to finish ({label})",
+                "95 % CI",
+                f"E[steps], DTMC ({label})",
+            ]
+            if paper_table is not None:
+                header.append(f"Paper ({label})")
+    extra = [m for m in present if m not in (WITH, WITHOUT)]
+    header += [f"{m.capitalize()}: completed, steps to finish" for m in extra]
+    table = Table("table1", "Table 1. The total number of steps to complete the mission", header)
+    for ts, lr in configs(df):
+        row = [config_label(df, ts, lr)]
+        entry = paper.lookup(paper_table, *_paper_config(df, ts, lr)) if paper_table else None
+        for index, mode in enumerate((WITH, WITHOUT)):
+            if mode not in present:
+                continue
+            done = stat(df, ts, lr, mode, "completion_rate", column="completion_rate")
+            finish = stat(df, ts, lr, mode, "steps_to_finish")
+            dtmc = stat(df, ts, lr, mode, "steps")
+            row += [
+                fmt(done["mean"], 3),
+                fmt(finish["mean"]),
+                fmt_ci(finish["low"], finish["high"]),
+                fmt(dtmc["value"]),
+            ]
+            if paper_table is not None:
+                row.append(fmt(entry[index]) if entry else "–")
+        for mode in extra:
+            done = stat(df, ts, lr, mode, "completion_rate", column="completion_rate")
+            finish = stat(df, ts, lr, mode, "steps_to_finish")
+            row.append(f"{fmt(done['mean'], 3)}, {fmt(finish['mean'])}")
+        table.rows.append(row)
+    table.note = (
+        "Completed: share of evaluation episodes that served every request. Steps to finish: "
+        "mean length of the completed episodes only (Monte Carlo, mean over seeds; CI: a "
+        "t-interval across seeds, or the run's own with one seed). E[steps]: "
+        'R{"steps"}=? [F "done" | "cut"] on the DTMC, over all episodes — a truncated episode '
+        "counts its full length, so a low completion rate inflates it. With = mode penalty "
+        "(the paper's method), without = mode none."
+    )
+    return table
+
+
+def reference_table(references: dict[str, Any], safety: str) -> Table:
+    """What the environment allows: the reference policies on the same evaluation episodes."""
+    header = [
+        "Policy",
+        "Completed",
+        "Steps to finish",
+        f"{safety.capitalize()} per episode",
+        "Reward",
+    ]
+    table = Table("references", "What the environment allows (reference policies)", header)
+    for name, m in (references.get("policies") or {}).items():
+        table.rows.append(
+            [
+                name,
+                fmt(m.get("completion_rate"), 3),
+                fmt(m.get("steps_to_finish_mean")),
+                fmt(m.get(f"{safety}_mean")),
+                fmt(m.get("reward_mean")),
+            ]
+        )
+    bound = (references.get("lower_bound") or {}).get("steps_to_finish")
+    if bound is not None:
+        table.rows.append(
+            ["arrival lower bound (no policy finishes sooner)", "–", fmt(bound), "–", "–"]
+        )
+    table.note = (
+        f"Evaluated like every run of this sweep (the same {references.get('episodes', '?')} "
+        "episodes per evaluation seed, mode none, greedy for scripted policies): a scripted "
+        "policy of the environment and a uniformly random one. The lower bound replays each "
+        "episode's request draws with every request served the step after it appears."
     )
     return table
 
@@ -330,10 +426,13 @@ def runs_table(df: pd.DataFrame) -> Table:
     return table
 
 
-def build_tables(df: pd.DataFrame, experiment: str) -> list[Table]:
+def build_tables(
+    df: pd.DataFrame, experiment: str, references: dict[str, Any] | None = None
+) -> list[Table]:
     """The tables of an experiment: serving → Tables 1, 2, rewards, battery; nuclear →
     Tables 3, 4 and the with/without comparisons; other experiments → the same without the
-    paper columns."""
+    paper columns. ``references`` (the sweep's ``references.json``) adds the table of what
+    the environment allows."""
     serving = experiment == "serving"
     nuclear = experiment == "nuclear"
     present = modes(df)
@@ -343,14 +442,7 @@ def build_tables(df: pd.DataFrame, experiment: str) -> list[Table]:
         else ("violations", "The number of safety violations (exceed steps)")
     )
     tables = [
-        quantity_table(
-            df,
-            "table1",
-            "Table 1. The total number of steps to complete the mission",
-            "steps",
-            paper.SERVING_STEPS if serving else None,
-            "Steps per episode",
-        ),
+        steps_table(df, paper.SERVING_STEPS if serving else None),
         quantity_table(
             df,
             "table2",
@@ -398,6 +490,8 @@ def build_tables(df: pd.DataFrame, experiment: str) -> list[Table]:
             paper.NUCLEAR_QUANT if nuclear else None,
         )
     )
+    if references and references.get("policies"):
+        tables.insert(2, reference_table(references, safety_q))
     return tables
 
 
