@@ -18,7 +18,14 @@ base:                      # training config (ltlsafe.train.TrainConfig keys) sh
 # policies oscillate or push into walls and serve fewer requests than a random policy, while
 # the sampled policy serves 7.3-7.8 of 8 (docs/envs.md, BENCHMARKS.md "Training").
 evaluate: {episodes: 100, deterministic: false, seed: 10000}
-verify: {enabled: true, abstraction: exact, backends: [storm, builtin], induced: false}
+# The paper's mapping (abstraction: exact) gives one DTMC state per recorded step here (the
+# chain restates the sample). cells5 — each robot's 5x5 grid cell, the open requests and the
+# collision label — is the validated best of the abstractions whose states are not mostly
+# visited once: on 12 runs of this file's settings (2 pairs x {none, penalty} x 3 seeds, 100
+# evaluation episodes, 1000 fresh ones each) its mean score was 1.49 against grid:2:obs 1.59
+# and grid:5:obs 7.5 (docs/verify.md). validate: each run scores the candidates again on
+# 1000 fresh episodes (the report's validation table).
+verify: {enabled: true, abstraction: cells5, backends: [storm, builtin], induced: false, validate: 1000}
 seeds: [0, 1, 2]
 grid:
   # The paper's pairs, with (penalty) and without (none) the constraint — Tables 1-2, Figs 3-5.
