@@ -83,3 +83,10 @@ def test_verification_section_in_the_page(tmp_path, serving, nuclear):
     shutil.rmtree(root / "runs" / "b")
     note, tables = verification_tables(root, {"best": {"run_id": "b"}})  # falls back to a
     assert note.startswith("Run a:") and [t.key for t in tables] == ["beside", "validation"]
+
+
+def test_the_note_names_the_papers_mapping_when_another_abstraction_is_used(serving):
+    data = {**serving, "trajectory": {**serving["trajectory"]}}
+    data["trajectory"]["dtmc"] = {**serving["trajectory"]["dtmc"], "restates_sample": False}
+    note = chain_note("r", data)
+    assert "The paper's mapping (exact) would give" in note and "restates the sample" in note

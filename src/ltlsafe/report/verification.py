@@ -56,6 +56,13 @@ def chain_note(run_id: str, verify: dict[str, Any]) -> str:
         f"states and {d['transitions']:,} transitions from {d['episodes']} episodes / "
         f"{d['recorded_steps']:,} recorded steps; {share:.0%} of its states are visited once."
     )
+    exact = ((verify.get("validation") or {}).get("chains") or {}).get("exact") or {}
+    if not d.get("restates_sample") and exact.get("restates_sample"):
+        text += (
+            f" The paper's mapping (exact) would give {exact['states']:,} states, "
+            f"{exact['visited_once_fraction']:.0%} visited once: a chain that restates the "
+            "sample (its row in the validation table)."
+        )
     if d.get("restates_sample"):
         best = (verify.get("validation") or {}).get("best")
         text += (
