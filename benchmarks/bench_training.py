@@ -16,7 +16,9 @@ Parts:
 2. ``overhead`` — the same training in modes ``penalty``, ``lagrangian`` and ``shield`` against
    ``none`` (end to end, repeats interleaved, median), plus the env-side cost of the
    constraint layer alone (random actions through ``ConstrainedVecEnv``). Targets:
-   penalty ≤ 5 % slower, shield ≤ 25 % slower.
+   penalty ≤ 5 % slower, shield ≤ 10 % slower. The shield also runs with its tie-break
+   probabilities switched off (one fewer policy forward pass on steps where some proposal
+   is unsafe), and the number and cost of those passes are printed.
 3. ``learning`` — Serving Robots at the paper's best config (80k steps, lr 6e-4), 3 seeds ×
    {none, penalty, lagrangian, shield} and a random policy; 100 evaluation episodes per run,
    deterministic and stochastic; Nuclear Plant at 100k steps. Served requests, completion,
@@ -47,12 +49,23 @@ def _torch_one_thread() -> None:
 
 
 def _ltlsafe_train(overrides: dict[str, Any], root: Path, name: str) -> float:
+    return _ltlsafe_train_timed(overrides, root, name)[0]
+
+
+def _ltlsafe_train_timed(overrides: dict[str, Any], root: Path, name: str) -> tuple[float, float]:
+    """Steps per second of one training, by wall clock and by this process's CPU time.
+
+    On a shared machine the wall clock also counts the time other jobs held the cores;
+    the CPU time (one torch thread, one process) counts only this training's work, so
+    its ratios between modes are far steadier.
+    """
     from ltlsafe.train import TrainConfig, train
 
     config = TrainConfig.from_dict({"progress_bar": False, "tensorboard": False, **overrides})
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     result = train(config, root / name)
-    return result.timesteps / (time.perf_counter() - start)
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    return result.timesteps / wall, result.timesteps / cpu
 
 
 def _sb3_defaults(timesteps: int, seed: int = 0) -> float:
@@ -141,28 +154,105 @@ def _env_side(mode: str, steps: int = 400, n: int = 32) -> float:
     return steps * n / (time.perf_counter() - start)
 
 
+class _ProbsProbe:
+    """Counts and times the shield's lazy tie-break pass (``ConstrainedVecEnv._policy_probs``).
+
+    ``disable=True`` makes the shield rank ties in its fixed order instead (no forward
+    pass): the end-to-end cost of the pass is then the difference between the two runs.
+    """
+
+    def __init__(self, disable: bool = False) -> None:
+        self.disable = disable
+        self.calls = 0
+        self.seconds = 0.0
+        self.steps = 0
+
+    def __enter__(self) -> _ProbsProbe:
+        from ltlsafe.train.vec_env import ConstrainedVecEnv
+
+        self._cls = ConstrainedVecEnv
+        self._probs, self._step = ConstrainedVecEnv._policy_probs, ConstrainedVecEnv.step_wait
+        probe = self
+
+        def probs(venv: Any) -> Any:
+            if probe.disable:
+                return None
+            start = time.perf_counter()
+            out = probe._probs(venv)
+            probe.seconds += time.perf_counter() - start
+            probe.calls += 1
+            return out
+
+        def step_wait(venv: Any) -> Any:
+            probe.steps += 1
+            return probe._step(venv)
+
+        ConstrainedVecEnv._policy_probs = probs  # type: ignore[method-assign]
+        ConstrainedVecEnv.step_wait = step_wait  # type: ignore[method-assign]
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self._cls._policy_probs = self._probs  # type: ignore[method-assign]
+        self._cls.step_wait = self._step  # type: ignore[method-assign]
+
+
+SHIELD_NO_PROBS = "shield, ties in fixed order (no extra forward pass)"
+
+
 def part_overhead(root: Path, timesteps: int, repeats: int) -> dict[str, Any]:
-    modes = ("none", "penalty", "lagrangian", "shield")
+    modes = ("none", "penalty", "lagrangian", "shield", SHIELD_NO_PROBS)
     rates: dict[str, list[float]] = {m: [] for m in modes}
+    cpu_rates: dict[str, list[float]] = {m: [] for m in modes}
+    probes: list[_ProbsProbe] = []
+    _ltlsafe_train({"total_timesteps": 4096}, root, "oh-warmup")  # first torch/SB3 calls are slow
     for r in range(repeats):
         for mode in modes:  # interleaved so machine noise hits every mode alike
-            rates[mode].append(
-                _ltlsafe_train(
-                    {"total_timesteps": timesteps, "mode": mode, "seed": r}, root, f"oh-{mode}-{r}"
+            real = "shield" if mode == SHIELD_NO_PROBS else mode
+            with _ProbsProbe(disable=mode == SHIELD_NO_PROBS) as probe:
+                wall, cpu = _ltlsafe_train_timed(
+                    {"total_timesteps": timesteps, "mode": real, "seed": r},
+                    root,
+                    f"oh-{modes.index(mode)}-{r}",
                 )
-            )
-        print("  repeat", r, {m: round(v[-1]) for m, v in rates.items()}, flush=True)
+            rates[mode].append(wall)
+            cpu_rates[mode].append(cpu)
+            if mode == "shield":
+                probes.append(probe)
+        print("  repeat", r, {m: round(v[-1]) for m, v in cpu_rates.items()}, "(CPU)", flush=True)
     med = {m: statistics.median(v) for m, v in rates.items()}
-    env_side = {m: statistics.median([_env_side(m) for _ in range(3)]) for m in modes}
-    out: dict[str, Any] = {"train_steps_per_s": rates, "env_steps_per_s": env_side}
+    cpu_med = {m: statistics.median(v) for m, v in cpu_rates.items()}
+    env_side = {m: statistics.median([_env_side(m) for _ in range(3)]) for m in modes[:4]}
+    out: dict[str, Any] = {
+        "train_steps_per_s": rates,
+        "train_steps_per_cpu_s": cpu_rates,
+        "env_steps_per_s": env_side,
+    }
     for mode in modes[1:]:
-        slow = med["none"] / med[mode] - 1
-        env_slow = env_side["none"] / env_side[mode] - 1
+        slow, cpu_slow = med["none"] / med[mode] - 1, cpu_med["none"] / cpu_med[mode] - 1
         out[f"{mode}_slower"] = slow
+        out[f"{mode}_slower_cpu"] = cpu_slow
+        env_text = ""
+        if mode in env_side:
+            env_slow = env_side["none"] / env_side[mode] - 1
+            env_text = (
+                f"; env side alone {100 * env_slow:+.1f} % ({env_side[mode]:.0f} vs "
+                f"{env_side['none']:.0f} env-steps/s)"
+            )
         print(
-            f"overhead {mode}: {100 * slow:+.1f} % end to end ({med[mode]:.0f} vs {med['none']:.0f} steps/s); "
-            f"env side alone {100 * env_slow:+.1f} % ({env_side[mode]:.0f} vs {env_side['none']:.0f} env-steps/s)"
+            f"overhead {mode}: {100 * cpu_slow:+.1f} % by CPU time ({cpu_med[mode]:.0f} vs "
+            f"{cpu_med['none']:.0f} steps per CPU s), {100 * slow:+.1f} % by wall clock "
+            f"({med[mode]:.0f} vs {med['none']:.0f} steps/s){env_text}"
         )
+    calls = sum(p.calls for p in probes)
+    steps = sum(p.steps for p in probes)
+    seconds = sum(p.seconds for p in probes)
+    wall_total = sum(timesteps / rate for rate in rates["shield"])
+    out["tie_break_pass"] = {"calls": calls, "vec_steps": steps, "seconds": seconds}
+    print(
+        f"shield tie-break forward pass: on {calls} of {steps} vector steps "
+        f"({100 * calls / max(steps, 1):.1f} %), {1e3 * seconds / max(calls, 1):.2f} ms each, "
+        f"{100 * seconds / wall_total:.1f} % of the shield runs' wall time"
+    )
     return out
 
 
@@ -281,6 +371,9 @@ def main(argv: list[str] | None = None) -> int:
         "--quick", action="store_true", help="tiny budgets (a smoke test, no claims)"
     )
     parser.add_argument("--json", metavar="FILE", help="also write the raw figures as JSON")
+    parser.add_argument(
+        "--repeats", type=int, default=0, help="interleaved repeats of the overhead part (3)"
+    )
     args = parser.parse_args(argv)
     _torch_one_thread()
     out: dict[str, Any] = {}
@@ -292,7 +385,7 @@ def main(argv: list[str] | None = None) -> int:
             )
         if args.part in ("all", "overhead"):
             out["overhead"] = part_overhead(
-                root, 8_192 if args.quick else 49_152, 1 if args.quick else 3
+                root, 8_192 if args.quick else 49_152, args.repeats or (1 if args.quick else 3)
             )
         if args.part in ("all", "learning"):
             if args.quick:

@@ -262,14 +262,17 @@ def test_predict_labels_for_one_candidate_is_bit_identical_to_step(options: dict
         actions = gen.integers(0, 8, size=(8, 3))
         one = core.predict_labels(actions)
         k1 = core.predict_labels(actions[:, None, :])
-        general = core.predict_labels(np.repeat(actions[:, None, :], 2, axis=1))
+        others = gen.integers(0, 8, size=(8, 19, 3))
+        few = core.predict_labels(np.concatenate([others[:, :2], actions[:, None]], axis=1))
+        general = core.predict_labels(np.concatenate([actions[:, None], others], axis=1))
         stepped = copy.deepcopy(core).step(actions)[4]
         assert set(one) == set(stepped)
         for name, actual in stepped.items():
             assert one[name].shape == (8,) and one[name].dtype == actual.dtype, name
             assert np.array_equal(one[name], actual), name  # bit-identical floats too
             assert k1[name].shape == (8, 1) and np.array_equal(k1[name][:, 0], actual), name
-            assert np.array_equal(general[name][:, 0], actual), name
+            assert np.array_equal(few[name][:, 2], actual), name  # K = 3: candidates each
+            assert np.array_equal(general[name][:, 0], actual), name  # K = 20: general path
         out = core.step(actions)
         core.reset_where(out[2] | out[3])
 

@@ -439,7 +439,11 @@ def compile_automata(
         )
     parts = (conjuncts(formula) or [Const(True)]) if split else [formula]
     result = []
+    built: dict[Formula, Automaton] = {}  # a repeated conjunct is compiled once (immutable)
     for part in parts:
+        if part in built:
+            result.append(built[part])
+            continue
         letters = formula_letters(part)
         if len(letters) > MAX_LETTERS:
             raise LtlsafeError(
@@ -460,5 +464,6 @@ def compile_automata(
             auto = _dfa(nodes, root, part, letters, limit)
             if is_g and counting != "first":
                 auto = _restart(auto)
+        built[part] = auto
         result.append(auto)
     return result

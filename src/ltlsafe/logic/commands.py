@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 from ltlsafe.errors import LabelError, LtlsafeError
 
 if TYPE_CHECKING:
-    from ltlsafe.logic.syntax import Expr, Formula
+    from ltlsafe.logic.syntax import Formula
 
 __all__ = ["read_trace", "register"]
 
@@ -48,8 +48,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     check.add_argument(
         "trace",
         help="trace file: .jsonl/.ndjson (one JSON object per step), .json (an array of "
-        "objects, or JSON Lines), .csv (a header row of label names), or '-' for JSON Lines "
-        "on standard input",
+        "objects, or JSON Lines), .csv (a header row of label names), or '-' for standard "
+        "input (JSON Lines unless --format says otherwise)",
+    )
+    check.add_argument(
+        "--format",
+        choices=FORMATS,
+        help="the trace's format when its name does not say (standard input, or a path "
+        "without a .jsonl/.json/.csv extension such as a process substitution); default "
+        "from the extension, jsonl for '-'",
     )
     check.add_argument(
         "--truncated",
@@ -57,7 +64,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help="the trace is a prefix cut by a step limit, not a complete episode: open "
         "obligations are pending (exit 3) instead of violated",
     )
-    check.set_defaults(handler=run_check)
+    check.set_defaults(handler=_bounded_depth(run_check))
 
     explain = subparsers.add_parser(
         "explain",
@@ -66,7 +73,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "and the PRISM/Storm export.",
     )
     explain.add_argument("formula", help="the formula to explain")
-    explain.set_defaults(handler=run_explain)
+    explain.set_defaults(handler=_bounded_depth(run_explain))
 
 
 # --------------------------------------------------------------------------- trace files
@@ -113,37 +120,57 @@ def _json_lines(lines: Iterator[str], source: str) -> tuple[list[Step], list[int
     return steps, line_numbers
 
 
-def read_trace(path: str) -> tuple[list[Step], list[int]]:
+#: Trace formats by name (``--format``) and the file extensions that imply them.
+FORMATS = ("jsonl", "json", "csv")
+_SUFFIX_FORMAT = {".jsonl": "jsonl", ".ndjson": "jsonl", ".json": "json", ".csv": "csv"}
+
+
+def _read_text(path: str) -> str:
+    """The text of a trace file or of standard input (``-``), without a UTF-8 BOM."""
+    try:
+        if path == "-":
+            buffer = getattr(sys.stdin, "buffer", None)
+            raw = buffer.read() if buffer is not None else sys.stdin.read().encode("utf-8")
+            return raw.decode("utf-8-sig")
+        # utf-8-sig: a byte-order mark (Excel writes one) is not part of the first name
+        return Path(path).read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        where = "standard input" if path == "-" else f"trace file {path!r}"
+        raise LtlsafeError(f"cannot read {where}: {reason}") from None
+
+
+def read_trace(path: str, fmt: str | None = None) -> tuple[list[Step], list[int]]:
     """Read a trace file into steps (label name -> value) and each step's line number.
 
     Args:
-        path: A ``.jsonl``/``.ndjson``/``.json``/``.csv`` file, or ``-`` for JSON Lines on
-            standard input.
+        path: A ``.jsonl``/``.ndjson``/``.json``/``.csv`` file, or ``-`` for standard input.
+        fmt: ``jsonl``, ``json`` or ``csv``; default: from the extension (``-``: ``jsonl``).
+            Needed for a path without a known extension (e.g. ``<(zcat trace.csv.gz)``).
 
     Raises:
-        LtlsafeError: the file cannot be read, has an unknown extension, a malformed line
-            (the message gives its number) or no steps.
+        LtlsafeError: the file cannot be read, has an unknown extension and no ``fmt``, a
+            malformed line (the message gives its number) or no steps.
     """
-    if path == "-":
-        steps, numbers = _json_lines(iter(sys.stdin), "<stdin>")
-    else:
+    source = "<stdin>" if path == "-" else path
+    if fmt is None:
         suffix = Path(path).suffix.lower()
-        if suffix not in (".jsonl", ".ndjson", ".json", ".csv"):
+        fmt = "jsonl" if path == "-" else _SUFFIX_FORMAT.get(suffix)
+        if fmt is None:
             raise LtlsafeError(
                 f"unknown trace format {suffix or '(no extension)'!r} of {path!r}: use .jsonl "
-                "(JSON Lines, one object per step), .json or .csv"
+                "(JSON Lines, one object per step), .json or .csv, or say which with "
+                "--format jsonl|json|csv"
             )
-        try:
-            text = Path(path).read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-            raise LtlsafeError(f"cannot read trace file {path!r}: {reason}") from None
-        if suffix == ".csv":
-            steps, numbers = _csv_rows(text, path)
-        elif suffix == ".json" and text.lstrip().startswith("["):
-            steps, numbers = _json_array(text, path)
-        else:
-            steps, numbers = _json_lines(iter(text.splitlines()), path)
+    elif fmt not in FORMATS:
+        raise LtlsafeError(f"--format: unknown trace format {fmt!r}; allowed: {', '.join(FORMATS)}")
+    text = _read_text(path)
+    if fmt == "csv":
+        steps, numbers = _csv_rows(text, source)
+    elif fmt == "json" and text.lstrip().startswith("["):
+        steps, numbers = _json_array(text, source)
+    else:
+        steps, numbers = _json_lines(iter(text.splitlines()), source)
     if not steps:
         raise LtlsafeError(
             f"trace {path!r} has no steps: a verdict is never given on an empty trace"
@@ -186,36 +213,24 @@ def _csv_rows(text: str, path: str) -> tuple[list[Step], list[int]]:
 
 
 def _names(f: Formula) -> tuple[set[str], set[str]]:
-    """Boolean atom names and numeric signal names of a formula."""
-    from ltlsafe.logic.syntax import Arith, Atom, Const, Neg, Predicate, Signal
+    """Boolean atom names and numeric signal names of a formula (no recursion: long chains)."""
+    from ltlsafe.logic.syntax import Arith, Atom, Const, Neg, Num, Predicate, Signal
 
     atoms: set[str] = set()
     signals: set[str] = set()
-
-    def expr(e: Expr) -> None:
-        if isinstance(e, Signal):
-            signals.add(e.name)
-        elif isinstance(e, Neg):
-            expr(e.operand)
-        elif isinstance(e, Arith):
-            expr(e.left)
-            expr(e.right)
-
-    def walk(g: Formula) -> None:
+    stack: list[Any] = [f]
+    while stack:
+        g = stack.pop()
         if isinstance(g, Atom):
             atoms.add(g.name)
-        elif isinstance(g, Predicate):
-            expr(g.left)
-            expr(g.right)
-        elif isinstance(g, Const):
-            pass
-        elif hasattr(g, "operand"):
-            walk(g.operand)  # type: ignore[union-attr]
-        else:
-            walk(g.left)  # type: ignore[union-attr]
-            walk(g.right)  # type: ignore[union-attr]
-
-    walk(f)
+        elif isinstance(g, Signal):
+            signals.add(g.name)
+        elif isinstance(g, (Const, Num)):
+            continue
+        elif isinstance(g, (Predicate, Arith)) or hasattr(g, "left"):
+            stack += [g.left, g.right]
+        elif isinstance(g, Neg) or hasattr(g, "operand"):
+            stack.append(g.operand)
     return atoms, signals
 
 
@@ -240,6 +255,12 @@ def _validate(
                 )
             if name in signals and not numeric:
                 raise LtlsafeError(f"{where}: signal {name!r} is {value!r}; it needs a number")
+            if name in signals and value != value:  # the one rule (docs/logic.md)
+                raise LtlsafeError(
+                    f"{where}: signal {name!r} is NaN; NaN in a signal is bad input (no "
+                    "comparison with it has a truth value). Replace it by a number or drop "
+                    "the step"
+                )
 
 
 # --------------------------------------------------------------------------- handlers
@@ -253,36 +274,56 @@ def _compile(text: str) -> tuple[Formula, Any]:
     return formula, compile_monitor(formula)
 
 
+def _bounded_depth(handler: Any) -> Any:
+    """Turn a RecursionError into a one-line error (exit 2).
+
+    Flat chains of thousands of ``&``, ``|``, ``xor``, ``+`` … are handled without recursion
+    and nesting is bounded by the parser; this is the net for whatever else a formula could
+    nest deeply enough to reach Python's recursion limit.
+    """
+
+    def run(args: argparse.Namespace) -> int:
+        try:
+            result: int = handler(args)
+        except RecursionError:
+            raise LtlsafeError(
+                "the formula is nested too deeply to process (Python's recursion limit); "
+                "use fewer nested operators, e.g. a flat conjunction instead of nested ones"
+            ) from None
+        return result
+
+    run.__doc__ = handler.__doc__
+    return run
+
+
 def run_check(args: argparse.Namespace) -> int:
     """Handler of ``ltlsafe check``; returns the exit status."""
-    import numpy as np
-
     from ltlsafe.logic import Verdict
 
     formula, monitor = _compile(args.formula)
-    steps, lines = read_trace(args.trace)
+    steps, lines = read_trace(args.trace, getattr(args, "format", None))
     atoms, signals = _names(formula)
     _validate(steps, lines, atoms, signals)
 
-    # Step by step, as online: the first step whose verdict becomes VIOLATED is a bad prefix.
-    state = monitor.reset(1)
+    # Step by step, as online (the single-environment step, plain Python): the first step
+    # whose verdict becomes VIOLATED is a bad prefix.
+    state = monitor.reset_one()
     first_violation: int | None = None
     violations = 0
     worst_margin, worst_step = math.inf, -1
     for i, step in enumerate(steps):
-        labels = {
-            name: np.array([step[name]], dtype=bool if name not in signals else np.float64)
-            for name in atoms | signals
-        }
-        state, verdict, count = monitor.step(state, labels)
-        violations += int(count[0])
-        if first_violation is None and int(verdict[0]) == Verdict.VIOLATED:
+        state, verdict, count = monitor.step_one(state, step)
+        violations += count
+        if first_violation is None and verdict == Verdict.VIOLATED:
             first_violation = i
         if signals:
-            m = float(monitor.margin(labels)[0])
-            if m < worst_margin:
+            m = monitor.margin_one(step)
+            if m != m:  # a computed NaN (0/0): the margin is undefined from here on
+                if worst_margin == worst_margin:
+                    worst_margin, worst_step = m, i
+            elif m < worst_margin:
                 worst_margin, worst_step = m, i
-    final = Verdict(int(monitor.final(state, truncated=args.truncated)[0]))
+    final = Verdict(monitor.final_one(state, truncated=args.truncated))
 
     kind = "truncated prefix" if args.truncated else "complete episode"
     print(f"formula:    {formula}")
@@ -295,9 +336,7 @@ def run_check(args: argparse.Namespace) -> int:
         print(f"violated:   at the end (step {len(steps) - 1}): an obligation was never met")
     # On a complete trace, obligations still open at the end (a request whose deadline runs
     # past the last step) are violations too; on a prefix they are merely pending.
-    at_end = 0
-    if not args.truncated and hasattr(monitor, "final_violations"):
-        at_end = int(monitor.final_violations(state)[0])
+    at_end = 0 if args.truncated else monitor.final_violations_one(state)
     detail = f" ({violations} online, {at_end} open at the end)" if at_end else ""
     print(f"violations: {violations + at_end}{detail}")
     if signals:
@@ -317,8 +356,9 @@ def run_explain(args: argparse.Namespace) -> int:
     print(f"formula:  {formula}")
     print(f"atoms:    {', '.join(sorted(atoms)) or '(none)'}")
     print(f"signals:  {', '.join(sorted(signals)) or '(none)'}")
+    shown = ", ".join(map(str, states[:12])) + (", …" if len(states) > 12 else "")
     print(
-        f"automata: {len(states)} ({', '.join(map(str, states))} states"
+        f"automata: {len(states)} ({shown} states"
         f"{' respectively' if len(states) > 1 else ''}; one per top-level conjunct)"
     )
     try:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 
 from ltlsafe.logic.syntax import (
     And,
@@ -88,7 +89,44 @@ def _prism_expr(e: Expr) -> str:
         return name
     if isinstance(e, Neg):
         return f"(-{_prism_expr(e.operand)})"
-    return f"({_prism_expr(e.left)} {e.op} {_prism_expr(e.right)})"
+    base, steps = _spine(e)
+    text = _prism_expr(base)  # type: ignore[arg-type]
+    for node in steps:
+        text = f"({text} {node.op} {_prism_expr(node.right)})"  # type: ignore[attr-defined]
+    return text
+
+
+#: Longest export written: ``xor`` writes each operand twice, so a chain doubles per operand.
+MAX_EXPORT_CHARS = 2_000_000
+
+
+def _spine(node: object) -> tuple[object, list[object]]:
+    """A left-nested chain of one node class (``a & b & c``, ``x + y - z``), as its innermost
+    left operand and the chain's nodes from the inside out: printers loop over it instead of
+    recursing a thousand levels on a flat chain of a thousand operands."""
+    kind = type(node)
+    chain: list[object] = []
+    while type(node) is kind:
+        chain.append(node)
+        node = node.left  # type: ignore[attr-defined]
+    chain.reverse()
+    return node, chain
+
+
+def _binary_chain(
+    f: Formula, render: Callable[[Formula], str], combine: Callable[[str, str], str]
+) -> str:
+    """Render a left chain of ``And``/``Or``/``Xor`` pairwise, as the recursive form would."""
+    base, chain = _spine(f)
+    text = render(base)  # type: ignore[arg-type]
+    for node in chain:
+        text = combine(text, render(node.right))  # type: ignore[attr-defined]
+        if len(text) > MAX_EXPORT_CHARS:
+            raise ExportError(
+                f"the export of this formula would exceed {MAX_EXPORT_CHARS:,} characters "
+                "(xor writes both operands twice); split the formula"
+            )
+    return text
 
 
 def to_prism(f: Formula) -> str:
@@ -132,13 +170,13 @@ def to_prism(f: Formula) -> str:
         if isinstance(f, Finally):
             return f"(F{bound} {to_prism(f.operand)})"
         return f"(!(F{bound} (!{to_prism(f.operand)})))"
-    a, b = to_prism(f.left), to_prism(f.right)
     if isinstance(f, And):
-        return f"({a} & {b})"
+        return _binary_chain(f, to_prism, lambda a, b: f"({a} & {b})")
     if isinstance(f, Or):
-        return f"({a} | {b})"
+        return _binary_chain(f, to_prism, lambda a, b: f"({a} | {b})")
     if isinstance(f, Xor):
-        return f"(({a} & (!{b})) | ((!{a}) & {b}))"
+        return _binary_chain(f, to_prism, lambda a, b: f"(({a} & (!{b})) | ((!{a}) & {b}))")
+    a, b = to_prism(f.left), to_prism(f.right)
     if isinstance(f, Implies):
         return f"((!{a}) | {b})"
     if isinstance(f, Iff):
@@ -213,13 +251,13 @@ def to_ltlf2dfa(f: Formula) -> str:
         for _ in range(f.hi - f.lo):
             window = f"({body} & (WX {window}))"
         return _weak_next(window, f.lo)
-    a, b = to_ltlf2dfa(f.left), to_ltlf2dfa(f.right)
     if isinstance(f, And):
-        return f"({a} & {b})"
+        return _binary_chain(f, to_ltlf2dfa, lambda a, b: f"({a} & {b})")
     if isinstance(f, Or):
-        return f"({a} | {b})"
+        return _binary_chain(f, to_ltlf2dfa, lambda a, b: f"({a} | {b})")
     if isinstance(f, Xor):
-        return f"(({a} & (!{b})) | ((!{a}) & {b}))"
+        return _binary_chain(f, to_ltlf2dfa, lambda a, b: f"(({a} & (!{b})) | ((!{a}) & {b}))")
+    a, b = to_ltlf2dfa(f.left), to_ltlf2dfa(f.right)
     if isinstance(f, Implies):
         return f"({a} -> {b})"
     if isinstance(f, Iff):

@@ -70,8 +70,12 @@ def _polarities(f: Formula, pos: bool, out: dict[Predicate, set[bool]]) -> None:
     Iterative, so very long conjunctions do not hit the recursion limit.
     """
     stack: list[tuple[Formula, bool]] = [(f, pos)]
+    seen: set[tuple[int, bool]] = set()  # xor/iff visit each side twice: no 2**n walk
     while stack:
         g, p = stack.pop()
+        if (id(g), p) in seen:
+            continue
+        seen.add((id(g), p))
         if isinstance(g, Predicate):
             out.setdefault(g, set()).add(p)
         elif isinstance(g, (Atom, Const)):

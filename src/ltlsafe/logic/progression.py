@@ -76,6 +76,18 @@ def formula_letters(f: Formula) -> tuple[Letter, ...]:
     return tuple(sorted(found, key=_letter_key))
 
 
+def _chain(f: And | Or | Xor) -> list[Formula]:
+    """The operands of a left-nested chain of one operator (``a & b & c``), in order."""
+    operands: list[Formula] = []
+    node: Formula = f
+    while type(node) is type(f):
+        operands.append(node.right)  # type: ignore[union-attr]
+        node = node.left  # type: ignore[union-attr]
+    operands.append(node)
+    operands.reverse()
+    return operands
+
+
 def conjuncts(f: Formula) -> list[Formula]:
     """Split top-level conjunctions (``a & (b & c)`` → ``[a, b, c]``), dropping ``true``.
 
@@ -230,6 +242,13 @@ class Nodes:
         self.negs[r] = c
         return r
 
+    def _xor(self, a: int, b: int, *, same: bool) -> int:
+        """``a <-> b`` (``same``) or ``a xor b`` in terms of ``& | !``."""
+        na, nb = self.neg(a), self.neg(b)
+        if same:
+            return self.disj(self.conj(a, b), self.conj(na, nb))
+        return self.disj(self.conj(a, nb), self.conj(na, b))
+
     # syntax → node ------------------------------------------------------------------------
     def from_formula(self, f: Formula, pos: bool = True) -> int:
         g = self.from_formula
@@ -239,21 +258,21 @@ class Nodes:
             return self.lit(self.var[f], pos)
         if isinstance(f, Not):
             return g(f.operand, not pos)
-        if isinstance(f, And):
-            return (self.conj if pos else self.disj)(g(f.left, pos), g(f.right, pos))
-        if isinstance(f, Or):
-            return (self.disj if pos else self.conj)(g(f.left, pos), g(f.right, pos))
+        if isinstance(f, (And, Or)):  # a flat chain: one n-ary node, no recursion along it
+            junction = self.conj if isinstance(f, And) == pos else self.disj
+            return junction(*(g(h, pos) for h in _chain(f)))
         if isinstance(f, Implies):
             if pos:
                 return self.disj(g(f.left, False), g(f.right, True))
             return self.conj(g(f.left, True), g(f.right, False))
-        if isinstance(f, (Xor, Iff)):
-            same = isinstance(f, Iff) == pos  # true iff both sides equal
-            a, b = g(f.left, True), g(f.right, True)
-            na, nb = self.neg(a), self.neg(b)
-            if same:
-                return self.disj(self.conj(a, b), self.conj(na, nb))
-            return self.disj(self.conj(a, nb), self.conj(na, b))
+        if isinstance(f, Xor):  # a left chain folds pairwise; only the last step has polarity
+            operands = _chain(f)
+            acc = g(operands[0], True)
+            for i, h in enumerate(operands[1:], start=2):
+                acc = self._xor(acc, g(h, True), same=i == len(operands) and not pos)
+            return acc
+        if isinstance(f, Iff):
+            return self._xor(g(f.left, True), g(f.right, True), same=pos)
         if isinstance(f, Next):
             return self.nxt(g(f.operand, pos), f.strong != (not pos))
         if isinstance(f, (Finally, Globally)):

@@ -24,6 +24,7 @@ PRISM and ltlf2dfa printers.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from dataclasses import dataclass
@@ -37,7 +38,15 @@ class ExportError(LtlsafeError, ValueError):
 
 
 class _Node:
-    """Base of every expression and formula node: ``str(node)`` is its canonical Spot text."""
+    """Base of every expression and formula node: ``str(node)`` is its canonical Spot text.
+
+    Equality, hashing and ``repr`` are the dataclass ones (by class and fields, in field
+    order) but computed with explicit stacks instead of recursion: a flat chain of a
+    thousand ``&`` or ``+`` operands is a tree a thousand levels deep, and the generated
+    dataclass methods would exceed Python's recursion limit on it. The hash is cached on
+    the node (it is immutable) and left out of pickles (string hashes differ between
+    processes).
+    """
 
     __slots__ = ()
 
@@ -46,32 +55,125 @@ class _Node:
             return format_expr(self)
         return to_spot(cast("Formula", self))
 
+    def __eq__(self, other: object) -> bool:
+        if self is other:
+            return True
+        if type(other) is not type(self):
+            return NotImplemented
+        return _equal(self, cast(_Node, other))
+
+    def __ne__(self, other: object) -> bool:
+        result = self.__eq__(other)
+        return result if result is NotImplemented else not result
+
+    def __hash__(self) -> int:
+        cached: int | None = self.__dict__.get("_hash")
+        return cached if cached is not None else _hash(self)
+
+    def __repr__(self) -> str:
+        return _repr(self)
+
+    def __getstate__(self) -> dict[str, object]:
+        state = dict(self.__dict__)
+        state.pop("_hash", None)
+        return state
+
+
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
+
+
+def _fields(node: _Node) -> tuple[str, ...]:
+    names = _FIELD_NAMES.get(type(node))
+    if names is None:
+        names = _FIELD_NAMES[type(node)] = tuple(f.name for f in dataclasses.fields(node))  # type: ignore[arg-type]
+    return names
+
+
+def _hash(root: _Node) -> int:
+    """The hash of ``(class name, field values)``, children hashed first, without recursion."""
+    stack: list[tuple[_Node, bool]] = [(root, False)]
+    while stack:
+        node, ready = stack.pop()
+        if "_hash" in node.__dict__:
+            continue
+        values = [getattr(node, name) for name in _fields(node)]
+        if not ready:
+            stack.append((node, True))
+            stack += [(v, False) for v in values if isinstance(v, _Node)]
+            continue
+        key = tuple(v.__dict__["_hash"] if isinstance(v, _Node) else v for v in values)
+        object.__setattr__(node, "_hash", hash((type(node).__name__, key)))
+    result: int = root.__dict__["_hash"]
+    return result
+
+
+def _equal(a: _Node, b: _Node) -> bool:
+    """Structural equality of two nodes of the same class, without recursion."""
+    stack = [(a, b)]
+    while stack:
+        x, y = stack.pop()
+        if x is y:
+            continue
+        if type(x) is not type(y):
+            return False
+        hx, hy = x.__dict__.get("_hash"), y.__dict__.get("_hash")
+        if hx is not None and hy is not None and hx != hy:
+            return False
+        for name in _fields(x):
+            vx, vy = getattr(x, name), getattr(y, name)
+            if isinstance(vx, _Node):
+                stack.append((vx, vy))
+            elif not (vx is vy or vx == vy):
+                return False
+    return True
+
+
+def _repr(root: _Node) -> str:
+    """``Class(field=value, ...)`` as the dataclass repr writes it, without recursion."""
+    out: list[str] = []
+    stack: list[_Node | str] = [root]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, str):
+            out.append(item)
+            continue
+        parts: list[_Node | str] = [f"{type(item).__qualname__}("]
+        for i, name in enumerate(_fields(item)):
+            value = getattr(item, name)
+            parts += [
+                f"{', ' if i else ''}{name}=",
+                value if isinstance(value, _Node) else repr(value),
+            ]
+        parts.append(")")
+        stack += reversed(parts)
+    return "".join(out)
+
 
 # --------------------------------------------------------------------------- expressions
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Num(_Node):
     """A numeric literal inside a predicate."""
 
     value: float
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Signal(_Node):
     """A named numeric signal (a label whose value is a number), e.g. ``min_dist``."""
 
     name: str
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Neg(_Node):
     """Arithmetic negation ``-e``."""
 
     operand: Expr
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Arith(_Node):
     """A binary arithmetic operation; ``op`` is one of ``+ - * /``."""
 
@@ -87,21 +189,21 @@ Expr: TypeAlias = Num | Signal | Neg | Arith
 # --------------------------------------------------------------------------- formulas
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Const(_Node):
     """``true`` or ``false``."""
 
     value: bool
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Atom(_Node):
     """A Boolean atomic proposition, written bare (``collision``) or quoted (``"collision"``)."""
 
     name: str
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Predicate(_Node):
     """A numeric comparison ``left op right``; ``op`` is one of ``< <= > >= == !=``.
 
@@ -115,14 +217,14 @@ class Predicate(_Node):
     OPS: ClassVar[tuple[str, ...]] = ("<", "<=", ">", ">=", "==", "!=")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Not(_Node):
     """``! φ``."""
 
     operand: Formula
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class And(_Node):
     """``φ & ψ``."""
 
@@ -130,7 +232,7 @@ class And(_Node):
     right: Formula
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Or(_Node):
     """``φ | ψ``."""
 
@@ -138,7 +240,7 @@ class Or(_Node):
     right: Formula
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Xor(_Node):
     """``φ xor ψ``."""
 
@@ -146,7 +248,7 @@ class Xor(_Node):
     right: Formula
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Implies(_Node):
     """``φ -> ψ`` (right-associative)."""
 
@@ -154,7 +256,7 @@ class Implies(_Node):
     right: Formula
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Iff(_Node):
     """``φ <-> ψ`` (right-associative)."""
 
@@ -162,7 +264,7 @@ class Iff(_Node):
     right: Formula
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Next(_Node):
     """``X φ`` (weak: true at the last step) or ``X[!] φ`` (strong: false at the last step)."""
 
@@ -170,7 +272,7 @@ class Next(_Node):
     strong: bool = False
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Finally(_Node):
     """``F φ`` / ``F[lo:hi] φ`` / ``F<=hi φ``: strong, a witness must lie inside the trace.
 
@@ -183,7 +285,7 @@ class Finally(_Node):
     hi: int | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Globally(_Node):
     """``G φ`` / ``G[lo:hi] φ`` / ``G<=hi φ``: weak, φ at every step of the window inside the trace."""
 
@@ -192,7 +294,7 @@ class Globally(_Node):
     hi: int | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Until(_Node):
     """``φ U ψ`` (strong) or ``φ U<=hi ψ`` (ψ within ``hi`` steps, φ before it)."""
 
@@ -201,7 +303,7 @@ class Until(_Node):
     hi: int | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class WeakUntil(_Node):
     """``φ W ψ`` = ``(φ U ψ) | G φ``."""
 
@@ -209,7 +311,7 @@ class WeakUntil(_Node):
     right: Formula
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Release(_Node):
     """``φ R ψ`` = ``!(!φ U !ψ)`` (weak)."""
 
@@ -217,7 +319,7 @@ class Release(_Node):
     right: Formula
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class StrongRelease(_Node):
     """``φ M ψ`` = ``ψ U (φ & ψ)`` (strong)."""
 
@@ -316,7 +418,16 @@ def format_expr(e: Expr, level: int = 0) -> str:
         text = "-" + inner
         return text if level <= 3 else f"({text})"
     own = _ARITH_LEVEL[e.op]
-    text = f"{format_expr(e.left, own)} {e.op} {format_expr(e.right, own + 1)}"
+    # `x + y + z + …` nests to the left: print its spine in a loop, not by recursion.
+    rights: list[Arith] = []
+    node: Expr = e
+    while isinstance(node, Arith) and _ARITH_LEVEL[node.op] == own:
+        rights.append(node)
+        node = node.left
+    parts = [format_expr(node, own)]
+    for op_node in reversed(rights):
+        parts.append(f" {op_node.op} {format_expr(op_node.right, own + 1)}")
+    text = "".join(parts)
     return f"({text})" if own < level else text
 
 

@@ -181,12 +181,14 @@ class CostMonitor:
             int32 violations of shape ``(N,)`` or ``(N, K)``.
         """
         base = self.state if state is None else state
-        first = next(iter(labels.values()), None)
+        # Only the labels the spec reads are reshaped (the cores predict every label).
+        read = [name for name in self.monitor.atoms if name in labels]
+        first = labels[read[0]] if read else next(iter(labels.values()), None)
         if first is None or np.ndim(first) == 1:
             _, _, violations = self.monitor.step(base, labels)
             return np.asarray(violations)
         n, k = np.shape(first)
-        flat = {name: np.asarray(v).reshape(n * k) for name, v in labels.items()}
-        rep = np.repeat(base, k, axis=0)
+        flat = {name: np.asarray(labels[name]).reshape(n * k) for name in read}
+        rep = base if k == 1 else np.repeat(base, k, axis=0)
         _, _, violations = self.monitor.step(rep, flat)
         return np.asarray(violations).reshape(n, k)
