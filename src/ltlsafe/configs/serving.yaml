@@ -2,22 +2,21 @@
 # `ltlsafe reproduce serving` runs this file; `--quick` applies the `quick` section.
 experiment: serving
 description: "Serving Robots, G !collision: the paper's three (timesteps, lr) pairs x constraint modes"
+# Study design: the environment's own collision penalty is 0 in every arm, so the constraint
+# layer (penalty, Lagrangian, shield) is the only place a collision costs anything; mode none
+# ("without the constraint") gets no safety signal at all. The ablation arm keeps the
+# environment's 0.5 per collision step and no constraint ("environment penalty only").
 base:                      # training config (ltlsafe.train.TrainConfig keys) shared by every cell
   env: serving
+  env_options: {collision_penalty: 0.0}   # the study design above
   spec: "G !collision"
   progress_bar: false      # the sweep shows its own live display
   tensorboard: false
-  # Learning-first PPO settings for this sweep (ltlsafe's defaults favour throughput): 78 updates
-  # of 10 epochs in 80k steps. Measured at 80k/6e-4 over 3 seeds: stochastic completion 0.83 vs
-  # 0.63 with the defaults, ~15 s per run instead of ~6 s (docs/envs.md, learnability table).
-  n_envs: 16
-  n_steps: 64
-  batch_size: 256
-  n_epochs: 10
-# Stochastic evaluation: at the paper's budgets (<= 80k timesteps) the greedy (argmax) serving
-# policies oscillate or push into walls and serve fewer requests than a random policy, while
-# the sampled policy serves 7.3-7.8 of 8 (docs/envs.md, BENCHMARKS.md "Training").
-evaluate: {episodes: 100, deterministic: false, seed: 10000}
+  # PPO with the library defaults and the environment's own policy (ServingPolicy): at 80k
+  # steps greedy policies finish every episode in ~26 steps, the scripted heuristic in ~25
+  # (BENCHMARKS.md "Learning", 5 seeds).
+# Greedy evaluation, as a user deploys a policy (--stochastic stays an option of `evaluate`).
+evaluate: {episodes: 100, deterministic: true, seed: 10000}
 # The paper's mapping (abstraction: exact) gives one DTMC state per recorded step here (the
 # chain restates the sample). cells5 — each robot's 5x5 grid cell, the open requests and the
 # collision label — is the validated best of the abstractions whose states are not mostly
@@ -26,7 +25,7 @@ evaluate: {episodes: 100, deterministic: false, seed: 10000}
 # and grid:5:obs 7.5 (docs/verify.md). validate: each run scores the candidates again on
 # 1000 fresh episodes (the report's validation table).
 verify: {enabled: true, abstraction: cells5, backends: [storm, builtin], induced: false, validate: 1000}
-seeds: [0, 1, 2]
+seeds: [0, 1, 2, 3, 4]      # claims are tested across seeds (report/claims.py)
 grid:
   # The paper's pairs, with (penalty) and without (none) the constraint — Tables 1-2, Figs 3-5.
   - name: paper
@@ -36,6 +35,17 @@ grid:
   - name: extra
     paired: {total_timesteps: [40000, 60000, 80000], learning_rate: [0.001, 0.0008, 0.0006]}
     product: {mode: [lagrangian, shield]}
+  # Ablation: no constraint, the environment's own penalty of 0.5 per collision step.
+  - name: ablation
+    paired: {total_timesteps: [40000, 60000, 80000], learning_rate: [0.001, 0.0008, 0.0006]}
+    product: {mode: [none]}
+    set: {env_options.collision_penalty: 0.5}
+report:
+  design: >-
+    The environment's collision penalty is 0 in every arm, so only the constraint layer
+    prices a collision (mode none gets no safety signal); the ablation arm "env-penalty" has
+    no constraint and the environment's 0.5 per collision step.
+  arms: {ablation: env-penalty}
 select:                    # model selection (report/select.py): see docs/report.md
   safety_metric: collisions   # expected collision steps per episode (DTMC; MC when unverified)
   threshold: 0.5

@@ -401,8 +401,9 @@ def pareto(table: pd.DataFrame, best: dict[str, Any], out: Path) -> Figure | Non
     if table.empty:
         return None
     fig, ax = plt.subplots(figsize=(6.5, 4.4))
-    for mode in sorted(set(table.get("mode", pd.Series(["run"] * len(table))).astype(str))):
-        sel = table[table["mode"].astype(str) == mode] if "mode" in table else table
+    arm = "arm" if "arm" in table else "mode"
+    for mode in sorted(set(table.get(arm, pd.Series(["run"] * len(table))).astype(str))):
+        sel = table[table[arm].astype(str) == mode] if arm in table else table
         ax.scatter(
             sel["safety"],
             sel["reward"],

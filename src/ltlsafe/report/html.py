@@ -177,6 +177,11 @@ def render_html(
         f"<title>ltlsafe report: {esc(experiment)}</title><style>{_STYLE}</style></head><body>",
         f"<h1>ltlsafe report: {esc(experiment)}</h1>",
         f"<p>{esc(str(meta.get('description', '')))}</p>",
+        *(
+            [f"<p><b>Design.</b> {esc(str(design))}</p>"]
+            if (design := (meta.get("report") or {}).get("design"))
+            else []
+        ),
         f"<p>{n_ok} runs completed, {n_failed} failed, {n_other} incomplete"
         + (
             " — <b>quick budget</b> (the sweep file's <code>quick</code> section: fewer seeds, episodes or grid cells, and possibly scaled timesteps; rows name the paper config they stand for)"

@@ -30,7 +30,7 @@ from ltlsafe.atomic import atomic_path
 from ltlsafe.rundir import check_run_id
 
 BOOK_COLUMNS = ["run_id", "experiment", "block", "status", "error", "elapsed_s"]
-CONFIG_ORDER = ["mode", "total_timesteps", "learning_rate", "seed"]
+CONFIG_ORDER = ["arm", "mode", "total_timesteps", "learning_rate", "seed"]
 BACKEND_ORDER = ("storm", "builtin", "prism")
 QUANTITIES = ("steps", "collisions", "violations", "battery", "radiation", "p_safe", "p_done")
 
@@ -148,8 +148,11 @@ def collect(sweep_dir: str | os.PathLike[str]) -> pd.DataFrame:
     root = Path(sweep_dir)
     runs = root / "runs"
     order: list[str] = []
-    with contextlib.suppress(OSError, ValueError, KeyError):
-        order = list(json.loads((root / "sweep.json").read_text(encoding="utf-8"))["cells"])
+    arms: dict[str, str] = {}
+    with contextlib.suppress(OSError, ValueError, KeyError, TypeError, AttributeError):
+        sweep = json.loads((root / "sweep.json").read_text(encoding="utf-8"))
+        order = list(sweep["cells"])
+        arms = {str(k): str(v) for k, v in (sweep.get("report") or {}).get("arms", {}).items()}
     names = sorted(p.name for p in runs.iterdir() if p.is_dir()) if runs.is_dir() else []
     position = {name: i for i, name in enumerate(order)}
     names.sort(key=lambda n: (position.get(n, len(position)), n))
@@ -157,6 +160,11 @@ def collect(sweep_dir: str | os.PathLike[str]) -> pd.DataFrame:
     df = pd.DataFrame(rows)
     if df.empty:
         return pd.DataFrame(columns=BOOK_COLUMNS)
+    if "mode" in df.columns:
+        # A study arm: the constraint mode, or the label the sweep's report settings give a
+        # block (``report: {arms: {ablation: env-penalty}}``) whose cells differ otherwise.
+        blocks = df["block"].astype(str) if "block" in df.columns else pd.Series("", index=df.index)
+        df["arm"] = [arms.get(b, m) for b, m in zip(blocks, df["mode"].astype(str))]
     config = [c for c in CONFIG_ORDER if c in df.columns]
     others = [c for c in df.columns if c not in BOOK_COLUMNS and c not in config]
     return df[[c for c in BOOK_COLUMNS if c in df.columns] + config + others]

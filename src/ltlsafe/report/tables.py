@@ -112,12 +112,21 @@ def config_label(df: pd.DataFrame, ts: int, lr: float) -> str:
     return label
 
 
+def _arm_column(df: pd.DataFrame) -> str:
+    """The column that names a run's study arm: ``arm`` (results.csv), else ``mode``."""
+    return "arm" if "arm" in df.columns else "mode"
+
+
 def modes(df: pd.DataFrame) -> list[str]:
-    """Modes present among completed runs, in the order with, without, lagrangian, shield."""
+    """Arms present among completed runs, in the order with, without, lagrangian, shield.
+
+    An arm is the constraint mode, or a block's label (``report: {arms: ...}`` of the sweep
+    file) for runs that share a mode but not a design, e.g. an ablation.
+    """
     ok = _ok(df)
-    if ok.empty or "mode" not in ok.columns:
+    if ok.empty or _arm_column(ok) not in ok.columns:
         return []
-    present = set(ok["mode"].astype(str))
+    present = set(ok[_arm_column(ok)].astype(str))
     order = [WITH, WITHOUT, *EXTRA_MODES]
     return [m for m in order if m in present] + sorted(present - set(order))
 
@@ -522,8 +531,8 @@ def _group(df: pd.DataFrame, ts: int, lr: float, mode: str | None = None) -> pd.
     mask = (ok["total_timesteps"].astype(int) == ts) & np.isclose(
         ok["learning_rate"].astype(float), lr, rtol=0, atol=1e-12
     )
-    if mode is not None and "mode" in ok.columns:
-        mask &= ok["mode"].astype(str) == mode
+    if mode is not None and _arm_column(ok) in ok.columns:
+        mask &= ok[_arm_column(ok)].astype(str) == mode
     return ok[mask]
 
 
