@@ -199,7 +199,9 @@ class _ProbsProbe:
 SHIELD_NO_PROBS = "shield, ties in fixed order (no extra forward pass)"
 
 
-def part_overhead(root: Path, timesteps: int, repeats: int) -> dict[str, Any]:
+def part_overhead(
+    root: Path, timesteps: int, repeats: int, policy: str | None = None
+) -> dict[str, Any]:
     modes = ("none", "penalty", "lagrangian", "shield", SHIELD_NO_PROBS)
     rates: dict[str, list[float]] = {m: [] for m in modes}
     cpu_rates: dict[str, list[float]] = {m: [] for m in modes}
@@ -209,8 +211,9 @@ def part_overhead(root: Path, timesteps: int, repeats: int) -> dict[str, Any]:
         for mode in modes:  # interleaved so machine noise hits every mode alike
             real = "shield" if mode == SHIELD_NO_PROBS else mode
             with _ProbsProbe(disable=mode == SHIELD_NO_PROBS) as probe:
+                extra = {"policy": policy} if policy else {}
                 wall, cpu = _ltlsafe_train_timed(
-                    {"total_timesteps": timesteps, "mode": real, "seed": r},
+                    {"total_timesteps": timesteps, "mode": real, "seed": r, **extra},
                     root,
                     f"oh-{modes.index(mode)}-{r}",
                 )
@@ -374,6 +377,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--repeats", type=int, default=0, help="interleaved repeats of the overhead part (3)"
     )
+    parser.add_argument(
+        "--policy",
+        default=None,
+        help="overhead part: the SB3 policy (e.g. MlpPolicy; default the environment's own)",
+    )
     args = parser.parse_args(argv)
     _torch_one_thread()
     out: dict[str, Any] = {}
@@ -385,7 +393,10 @@ def main(argv: list[str] | None = None) -> int:
             )
         if args.part in ("all", "overhead"):
             out["overhead"] = part_overhead(
-                root, 8_192 if args.quick else 49_152, args.repeats or (1 if args.quick else 3)
+                root,
+                8_192 if args.quick else 49_152,
+                args.repeats or (1 if args.quick else 3),
+                args.policy,
             )
         if args.part in ("all", "learning"):
             if args.quick:

@@ -182,3 +182,20 @@ def test_nan_in_a_signal_is_bad_input_on_every_path(text: str) -> None:
             call()
     # computed NaN (0/0) is not bad input: IEEE arithmetic, as documented
     assert compile("G (d / e > 1)").check([{"d": 0.0, "e": 0.0}]) == Verdict.VIOLATED
+
+
+def test_monitors_pickle_without_their_generated_functions() -> None:
+    import pickle
+
+    m = compile("G !collision & G (request -> F<=2 served)")
+    m.step_one(m.reset_one(), {"collision": False, "request": True, "served": False})
+    back = pickle.loads(pickle.dumps(m))
+    labels = {
+        "collision": np.array([False, True]),
+        "request": np.ones(2, bool),
+        "served": np.zeros(2, bool),
+    }
+    for a, b in zip(back.step(back.reset(2), labels), m.step(m.reset(2), labels)):
+        assert (a == b).all()
+    one = {"collision": True, "request": False, "served": False}
+    assert back.step_one(back.reset_one(), one)[1:] == (2, 1)

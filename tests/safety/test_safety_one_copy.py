@@ -75,3 +75,14 @@ def test_state_reads_and_batched_steps_interleave_with_the_scalar_path() -> None
     assert cost.tolist() == [0.0]
     got = layer.after_step_one(0.0, False, False, {"request": False, "served": False})
     assert got.cost == 1.0  # the request of the first step expired on the third
+
+
+def test_a_one_copy_layer_pickles() -> None:
+    import pickle
+
+    layer = _layer("G !collision", "penalty")
+    layer.after_step_one(1.0, False, False, {"collision": True})
+    back = pickle.loads(pickle.dumps(layer))
+    got = back.after_step_one(1.0, True, False, {"collision": True})
+    assert back.cost_monitor.scalar and got.cost == 1.0 and got.reward == 0.7
+    assert got.episode is not None and got.episode["cost"] == 2.0

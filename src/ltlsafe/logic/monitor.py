@@ -201,10 +201,25 @@ class Monitor:
                 self._vlut,
                 self._pack_bits,
             )
+        self._install_generated_step()
+
+    def _install_generated_step(self) -> None:
+        if self._global is not None:
             # Instance attribute: later calls of ``monitor.step`` run the generated code.
             self.__dict__["step"] = generate_step(
                 self._global, self._atom_names, self._preds, self._step_general
             )
+
+    def __getstate__(self) -> dict[str, object]:
+        """The state to pickle: without the generated functions (rebuilt on load)."""
+        state = dict(self.__dict__)
+        for name in ("step", "step_one", "_step_fn"):
+            state.pop(name, None)
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._install_generated_step()
 
     # ------------------------------------------------------------------ state and step
     def reset(self, n: int) -> np.ndarray:

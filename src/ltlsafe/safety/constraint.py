@@ -87,6 +87,13 @@ class CostMonitor:
     def __init__(self, monitor: MonitorLike, num_envs: int) -> None:
         self.monitor = monitor
         self.num_envs = int(num_envs)
+        self._bind_step_one()
+        self._array: np.ndarray | None = None
+        self._one: tuple[int, ...] | None = None
+        self.reset()
+
+    def _bind_step_one(self) -> None:
+        monitor = self.monitor
         self._step_one = getattr(monitor, "step_one", None) if self.num_envs == 1 else None
         direct = getattr(monitor, "one_step_function", None)
         if self._step_one is not None and callable(direct):
@@ -96,9 +103,18 @@ class CostMonitor:
             callable(getattr(monitor, name, None))
             for name in ("step_one", "reset_one", "final_one")
         ) and callable(self._step_one)
-        self._array: np.ndarray | None = None
-        self._one: tuple[int, ...] | None = None
-        self.reset()
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The state to pickle: without the monitor's generated step (bound again on load)."""
+        state = dict(self.__dict__)
+        state.pop("_step_one", None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        scalar = state.get("scalar")
+        self.__dict__.update(state)
+        self._bind_step_one()
+        self.scalar = bool(scalar) and self.scalar  # a path forced off stays off
 
     @property
     def state(self) -> np.ndarray:
