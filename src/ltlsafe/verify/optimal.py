@@ -176,6 +176,13 @@ def solve(
         if np.array_equal(better, policy) or rounds >= _MAX_IMPROVEMENTS:
             break
         policy = better
+    # Ties go to the first action listed, whatever the iteration visited on the way; the
+    # values are those of the policy returned.
+    first = _greedy(q, None)
+    if not np.array_equal(first[domain], policy[domain]):
+        policy = first
+        values = _evaluate(reward, matrix, policy, gamma, domain)
+        q = _q_values(reward, matrix, values, gamma, allowed)
     residual = float(np.max(q.max(axis=1)[domain] - values[domain], initial=0.0))
     return Solution(values, q, np.where(domain, policy, 0), rounds, residual)
 
