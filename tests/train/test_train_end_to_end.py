@@ -189,3 +189,19 @@ def test_unknown_reference_policy_names_the_known_ones(
     err = capsys.readouterr().err
     assert "no reference policy 'heuristic'" in err and "\n" not in err.strip()
     assert main(["evaluate", str(run), "--policy", "../x"]) == 2
+
+
+def test_a_damaged_model_is_a_one_line_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    _train(_config(tmp_path, "nuclear", "none"), run)
+    assert main(["evaluate", str(run), "--episodes", "3"]) == 0
+    (run / "model.zip").write_bytes(b"PK\x03\x04 not really a zip")
+    capsys.readouterr()
+    assert main(["evaluate", str(run), "--episodes", "3"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "model.zip" in err and "\n" not in err and "Traceback" not in err
+    assert main(["verify", str(run), "--induced", "--no-intervals"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "model.zip" in err and "Traceback" not in err

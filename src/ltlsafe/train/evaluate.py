@@ -145,14 +145,14 @@ def _actor(
             run.policy, config.env_options
         )
         return reference
-    from stable_baselines3 import PPO
+    from ltlsafe.train.model_io import load_model
 
     if not run.model.is_file():
         raise ConfigError(
             f"run: {str(run.root)!r} has no model.zip; train it first or evaluate another "
             "policy (--policy random)"
         )
-    model = PPO.load(run.model, device="cpu")
+    model = load_model(run.model, env=venv)  # one-line errors for a damaged or foreign file
     if config.mode == "shield" and config.shield_tiebreak == "policy":
         venv.set_policy(model.policy)
 

@@ -531,10 +531,11 @@ def _induced_chain(
         raise InducedError(f"run: {str(run.root)!r} has no model.zip for --induced")
     else:
         import torch
-        from stable_baselines3 import PPO
+
+        from ltlsafe.train.model_io import load_model
 
         torch.set_num_threads(1)
-        sb3 = PPO.load(run.model, device="cpu")
+        sb3 = load_model(run.model)
         policy = sb3_policy(sb3, model.actions, deterministic=deterministic)
     result = build_induced_dtmc(
         model, policy, rewards=profile.rewards, safety_labels=profile.safety_labels
