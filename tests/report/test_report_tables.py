@@ -71,3 +71,23 @@ def test_reference_rows_from_a_real_sweep_spec(tmp_path: Path) -> None:
     table = next(t for t in build_tables(_df(), "serving", refs) if t.key == "references")
     assert [r[0] for r in table.rows][:2] == ["heuristic", "random"]
     assert table.rows[-1][0].startswith("arrival lower bound")
+
+
+def test_nuclear_references_include_the_exact_optima(tmp_path: Path) -> None:
+    spec = expand(
+        {
+            "experiment": "nuclear",
+            "base": {"env": "nuclear", "env_options": {"layout": "hub"}},
+            "evaluate": {"episodes": 4, "seed": 7},
+            "grid": [{"name": "g", "product": {"mode": ["penalty"]}}],
+        }
+    )
+    refs = write_references(spec.cells, tmp_path)
+    assert refs is not None and set(refs["policies"]) == {"random"}
+    optimal = refs["optimal"]
+    assert optimal["unconstrained"]["p_violation"] > 0.5 and optimal["safe"]["p_violation"] == 0
+    assert optimal["safe"]["steps"] > 1.1 * optimal["unconstrained"]["steps"]
+    table = next(t for t in build_tables(_df(), "nuclear", refs) if t.key == "references")
+    labels = [r[0] for r in table.rows]
+    assert labels == ["random", "exact optimum, no constraint", "exact optimal safe policy"]
+    assert "P(violation) (exact)" in table.header and "Steps to finish" in table.header

@@ -6,7 +6,11 @@ After the grid, a sweep evaluates on the *same* evaluation episodes as its cells
   ``heuristic``) and a uniformly ``random`` policy, through the constraint layer in mode
   ``none`` (the environment as it is);
 * the environment's lower bound on the steps of a completed episode, where it has one
-  (Serving Robots: the arrival bound).
+  (Serving Robots: the arrival bound);
+* where the environment's transition model is known (Nuclear Plant), the exact optimal
+  policy without the constraint and the exact optimal safe policy
+  (:func:`ltlsafe.verify.optimal.optimal_references`), each with its expected steps,
+  reward structures and probability of violating the spec.
 
 They go to ``references.json`` at the sweep's root (the report shows them as reference rows
 of its tables) and the evaluations to ``references/<policy>/``. No training is involved,
@@ -84,6 +88,11 @@ def write_references(cells: Sequence[Cell], out_dir: str | Path) -> dict[str, An
     bound = profile.lower_bound(episode_seeds, config.env_options)
     if bound is not None:
         out["lower_bound"] = {"steps_to_finish": float(np.mean(bound))}
+    if profile.has_model:
+        from ltlsafe.verify.optimal import optimal_references
+
+        # The cells' own training config (spec, options, γ, penalty): what PPO optimises.
+        out["optimal"] = optimal_references(cell.config())
     write_json(Path(out_dir) / REFERENCES_FILE, out)
     return out
 

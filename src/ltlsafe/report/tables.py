@@ -289,13 +289,18 @@ def steps_table(df: pd.DataFrame, paper_table: dict | None) -> Table:
 
 
 def reference_table(references: dict[str, Any], safety: str) -> Table:
-    """What the environment allows: the reference policies on the same evaluation episodes."""
+    """What the environment allows: reference policies on the same evaluation episodes, the
+    lower bound, and (with a known model) the exact optimal and optimal safe policies."""
     header = [
         "Policy",
         "Completed",
         "Steps to finish",
         f"{safety.capitalize()} per episode",
         "Reward",
+        "E[steps] (exact)",
+        "Battery (exact)",
+        "Radiation (exact)",
+        "P(violation) (exact)",
     ]
     table = Table("references", "What the environment allows (reference policies)", header)
     for name, m in (references.get("policies") or {}).items():
@@ -306,18 +311,48 @@ def reference_table(references: dict[str, Any], safety: str) -> Table:
                 fmt(m.get("steps_to_finish_mean")),
                 fmt(m.get(f"{safety}_mean")),
                 fmt(m.get("reward_mean")),
+                *["–"] * 4,
             ]
         )
     bound = (references.get("lower_bound") or {}).get("steps_to_finish")
     if bound is not None:
         table.rows.append(
-            ["arrival lower bound (no policy finishes sooner)", "–", fmt(bound), "–", "–"]
+            ["arrival lower bound (no policy finishes sooner)", "–", fmt(bound), *["–"] * 6]
         )
+    optimal = references.get("optimal") or {}
+    for key, label in (
+        ("unconstrained", "exact optimum, no constraint"),
+        ("safe", "exact optimal safe policy"),
+    ):
+        row = optimal.get(key)
+        if key in optimal and row is None:
+            table.rows.append([label, "no safe policy exists", *["–"] * 7])
+        elif row:
+            table.rows.append(
+                [
+                    label,
+                    "–",
+                    "–",
+                    "–",
+                    "–",
+                    fmt(row.get("steps")),
+                    fmt(row.get("battery")),
+                    fmt(row.get("radiation")),
+                    fmt(row.get("p_violation")),
+                ]
+            )
+    # Drop the columns nothing filled (a Serving sweep has no exact model).
+    keep = [i for i in range(len(header)) if i == 0 or any(r[i] != "–" for r in table.rows)]
+    table.header = [header[i] for i in keep]
+    table.rows = [[r[i] for i in keep] for r in table.rows]
     table.note = (
         f"Evaluated like every run of this sweep (the same {references.get('episodes', '?')} "
-        "episodes per evaluation seed, mode none, greedy for scripted policies): a scripted "
-        "policy of the environment and a uniformly random one. The lower bound replays each "
-        "episode's request draws with every request served the step after it appears."
+        "episodes per evaluation seed, mode none; scripted policies act greedily): the "
+        "environment's scripted policies and a uniformly random one. The lower bound replays "
+        "each episode's request draws with every request served the step after it appears. "
+        "The exact rows solve the environment's transition model by value iteration for the "
+        "discounted return at the runs' γ (the safe one on its product with the spec's "
+        "automaton, never violating) and give each policy's undiscounted expected totals."
     )
     return table
 
@@ -499,7 +534,7 @@ def build_tables(
             paper.NUCLEAR_QUANT if nuclear else None,
         )
     )
-    if references and references.get("policies"):
+    if references and (references.get("policies") or references.get("optimal")):
         tables.insert(2, reference_table(references, safety_q))
     return tables
 
