@@ -8,6 +8,9 @@ imports) it measures, in the same run:
 * the single ``gymnasium.make(id)`` env stepped in a Python loop (reset on episode end),
 * the batched core at N = 1, 64, 1024 (``step`` + ``reset_where`` of finished copies),
 * ``predict_labels`` on all joint actions (the shield's hook) for one state and for 64,
+* the shield's first check, ``predict_labels`` of one candidate per copy at N = 32, against
+  a ``step`` of the same core (and, for Serving Robots, against the general many-candidate
+  path forced for one candidate, as it ran before the one-candidate path existed),
 
 and prints steps/s and the ratio of each core row to the single-env loop. Actions are
 pre-generated so the timing is the environment's, not the sampler's. Each figure is the
@@ -18,6 +21,7 @@ shared and a mean would mostly measure the other jobs.
 from __future__ import annotations
 
 import argparse
+import copy
 import importlib
 import itertools
 import os
@@ -96,6 +100,44 @@ def bench_predict(core_cls: Any, n: int, seconds: float) -> tuple[int, float]:
     return len(joint), 1e6 / _best_rate(window, seconds)
 
 
+def bench_predict_one(core_cls: Any, module: Any, n: int, seconds: float) -> dict[str, float]:
+    """µs per call: ``step``, ``predict_labels`` of ``(N, 1, R)``, and the forced general path."""
+    core = core_cls(n)
+    core.reset(seed=0)
+    nvec = np.asarray(core.single_action_space.nvec)
+    acts = np.random.default_rng(1).integers(0, nvec, size=(32, n, len(nvec)))
+    for a in acts[:8]:  # leave the start states
+        core.step(a)
+
+    def predict() -> int:
+        for a in acts:
+            core.predict_labels(a[:, None, :])
+        return len(acts)
+
+    stepper = copy.deepcopy(core)
+
+    def step() -> int:
+        for a in acts:
+            out = stepper.step(a)
+            done = out[2] | out[3]
+            if done.any():
+                stepper.reset_where(done)
+        return len(acts)
+
+    out = {
+        "step": 1e6 / _best_rate(step, seconds),
+        "predict one": 1e6 / _best_rate(predict, seconds),
+    }
+    if hasattr(module, "_DIRECT_CANDIDATES"):
+        saved = module._DIRECT_CANDIDATES
+        module._DIRECT_CANDIDATES = 0  # the many-candidate path, as before
+        try:
+            out["general path"] = 1e6 / _best_rate(predict, seconds)
+        finally:
+            module._DIRECT_CANDIDATES = saved
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=1.5, help="time per measurement")
@@ -118,6 +160,9 @@ def main() -> None:
         for n in (1, 64):
             k, micros = bench_predict(core_cls, n, args.seconds)
             print(f"  predict_labels, N={n} x {k} joint actions: {micros:,.0f} us/call")
+        one = bench_predict_one(core_cls, importlib.import_module(module), 32, args.seconds)
+        text = ", ".join(f"{k} {v:,.0f} us" for k, v in one.items())
+        print(f"  shield's first check, N=32, one candidate per copy: {text}")
 
 
 if __name__ == "__main__":

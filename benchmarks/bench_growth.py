@@ -11,7 +11,7 @@ Four curves, each measured over its range in one run, with a least-squares slope
 2. **DTMC construction** from 10^4 to 10^7 recorded steps: ``build_dtmc_from_trajectories``
    with the ``exact`` abstraction on Serving-shaped trajectories (as
    ``benchmarks/bench_verify.py`` synthesises them; best of 3, of 1 at 10^7).
-3. **Induced Nuclear chain** from about 10^3 to 10^6 states: ``build_induced_dtmc`` with
+3. **Induced Nuclear chain** from about 10^3 to 10^6 states (1,674 … 1,035,892): ``build_induced_dtmc`` with
    ``NuclearPlantModel`` under the uniformly random policy (every action possible: the
    largest chain for the options), the plant scaled by ``visit_target`` and
    ``room4_limit`` (docs/nuclear.md). The policy is a numpy function, so the curve is the
@@ -115,6 +115,7 @@ INDUCED_OPTIONS: tuple[dict[str, int], ...] = (
     {"visit_target": 4},
     {"visit_target": 5},
     {"visit_target": 5, "room4_limit": 3},
+    {"visit_target": 5, "room4_limit": 4},
 )
 
 
@@ -127,9 +128,10 @@ def induced_curve(configs: Sequence[dict[str, int]]) -> list[dict[str, Any]]:
     from ltlsafe.verify.induced import build_induced_dtmc
 
     rows = []
-    for options in configs:
+    for i, options in enumerate(configs):
         model = NuclearPlantModel(**options)
-        seconds, r = best(lambda model=model: build_induced_dtmc(model, _uniform), 1)
+        repeats = 3 if i < 5 else 1  # the small chains take milliseconds: best of 3
+        seconds, r = best(lambda model=model: build_induced_dtmc(model, _uniform), repeats)
         states = int(r.info["states"])
         rows.append(
             {
@@ -151,7 +153,8 @@ def checking_curve(sizes: Sequence[int]) -> list[dict[str, float]]:
     from bench_checkers import PROPERTY, random_chain
     from ltlsafe.verify import check
 
-    check(random_chain(100), [PROPERTY], backend="storm")  # loading stormpy is not checking
+    for backend in ("storm", "builtin"):  # loading stormpy / scipy's solvers is not checking
+        check(random_chain(100), [PROPERTY], backend=backend)
     rows = []
     for n in sizes:
         d = random_chain(n)
