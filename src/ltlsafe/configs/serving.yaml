@@ -50,6 +50,8 @@ select:                    # model selection (report/select.py): see docs/report
   safety_metric: collisions   # expected collision steps per episode (DTMC; MC when unverified)
   threshold: 0.5
   reward_metric: reward_mean
-quick:                     # a <= 5 minute budget on 2 cores, every output still produced
-  seeds: [0]                 # one seed, the paper's timesteps, 50 evaluation episodes
+quick:                     # the README's main job: ~1-2 minutes on 2 cores, every output still produced
+  seeds: [0]                 # one seed (claims are then indicative only)
+  scale: {total_timesteps: 0.5}   # 20k/30k/40k: greedy policies finish 87-100 % of episodes (BENCHMARKS.md "Learning")
   evaluate: {episodes: 50}
+  verify: {validate: 200}     # fresh episodes for the abstraction validation table

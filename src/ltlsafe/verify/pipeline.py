@@ -17,6 +17,7 @@ parses its arguments and calls :func:`verify_run`.
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -236,7 +237,7 @@ def verify_run(
     built, trajectory, skipped = _trajectory_chain(facts, abstraction, names, props)
     checked = {k: v for k, v in props.items() if k not in skipped}
     if intervals:
-        trajectory.interval = _interval_block(built, checked, confidence)
+        trajectory.interval = _interval_block(built, checked, confidence, facts.horizon)
     mc = _monte_carlo(facts, confidence)
     induced_report, induced_dtmc = None, None
     if induced:
@@ -468,17 +469,38 @@ def _trajectory_chain(
     return built, ChainReport(built.info, values, seconds), skipped
 
 
-def _interval_block(built: Any, checked: Mapping[str, str], confidence: float) -> dict[str, Any]:
+#: ``R{"r"}=? [F φ]``: an expected total until φ.
+_TOTAL_UNTIL = re.compile(r'^\s*(R\{"[^"]+"\}\s*=\s*\?)\s*\[\s*F\s+.*\]\s*$', re.DOTALL)
+
+
+def interval_property(text: str, horizon: int) -> str:
+    """The property checked on the interval DTMC: totals until the end become H-step totals.
+
+    The interval model lets "nature" pick any row inside the boxes, including ones that
+    nearly close a loop, so the maximum of an expected total until ``done`` runs away
+    (values of 10^5 steps on 20-step episodes) and robust value iteration takes seconds to
+    find it. Episodes are cut at the step limit ``H`` anyway: the bound on the total over
+    the first ``H`` steps is finite, converges in ``H`` iterations and is what an episode
+    can measure.
+    """
+    m = _TOTAL_UNTIL.match(text)
+    return f"{m.group(1)} [C<={int(horizon)}]" if m else text
+
+
+def _interval_block(
+    built: Any, checked: Mapping[str, str], confidence: float, horizon: int
+) -> dict[str, Any]:
     """Interval-DTMC bounds of the checked properties, or why there are none."""
     from ltlsafe.verify.intervals import interval_bounds
 
     if built.dtmc.n_states > INTERVAL_STATE_LIMIT:
         return {"error": f"more than {INTERVAL_STATE_LIMIT} states: skipped"}
     t0 = time.perf_counter()
+    texts = [interval_property(t, horizon) for t in checked.values()]
     try:
         bounds = interval_bounds(
             built.dtmc,
-            list(checked.values()),
+            texts,
             confidence=confidence,
             initial_counts=np.rint(built.dtmc.initial * built.episodes),
         )
@@ -486,9 +508,12 @@ def _interval_block(built: Any, checked: Mapping[str, str], confidence: float) -
         return {"error": str(exc)}
     return {
         "bounds": {k: list(b) for k, b in zip(checked, bounds)},
+        "checked": {k: t for k, t in zip(checked, texts) if t != checked[k]},
         "seconds": time.perf_counter() - t0,
         "method": "per-row Bonferroni-Wilson intervals on observed transitions and "
-        "on the initial distribution, Storm robust value iteration (min/max)",
+        "on the initial distribution, Storm robust value iteration (min/max); expected "
+        f"totals until the end are bounded over the first {int(horizon)} steps (the step "
+        "limit), since the interval model's maximum of an unbounded total runs away",
     }
 
 
