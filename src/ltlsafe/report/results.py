@@ -28,6 +28,7 @@ import pandas as pd
 
 from ltlsafe.atomic import atomic_path
 from ltlsafe.rundir import check_run_id
+from ltlsafe.rundir import read_json_or_none as read_object
 
 BOOK_COLUMNS = ["run_id", "experiment", "block", "status", "error", "elapsed_s"]
 CONFIG_ORDER = ["arm", "mode", "total_timesteps", "learning_rate", "seed"]
@@ -108,15 +109,6 @@ def damaged_files(sweep_dir: str | os.PathLike[str]) -> list[str]:
             elif name == "cell.json" and data and data.get("run_id", run_dir.name) != run_dir.name:
                 problems.append(f"{str(path)!r} names run {data.get('run_id')!r}, not its folder")
     return problems
-
-
-def read_object(path: Path) -> dict[str, Any] | None:
-    """The JSON object in ``path``; ``None`` if it is missing, unreadable or not an object."""
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):  # UnicodeDecodeError and JSONDecodeError are ValueErrors
-        return None
-    return data if isinstance(data, dict) else None
 
 
 def _dict(value: Any) -> dict[str, Any]:

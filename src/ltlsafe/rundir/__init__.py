@@ -282,6 +282,16 @@ def read_json_object(path: str | os.PathLike[str], *, restore: bool = True) -> d
     return restored
 
 
+def read_json_or_none(path: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """The JSON object in ``path`` as written, or ``None`` when it is missing, unreadable or not
+    an object (for bookkeeping that must treat a damaged file as absent)."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError):  # UnicodeDecodeError and JSONDecodeError are ValueErrors
+        return None
+    return data if isinstance(data, dict) else None
+
+
 def progress_csv(rows: Sequence[Mapping[str, Any]]) -> str:
     """The text of ``progress.csv`` for the given rows (:data:`PROGRESS_COLUMNS`)."""
     buf = io.StringIO()
@@ -292,4 +302,11 @@ def progress_csv(rows: Sequence[Mapping[str, Any]]) -> str:
     return buf.getvalue()
 
 
-__all__ = ["MODEL", "PROGRESS_COLUMNS", "RunDir", "progress_csv", "read_json_object"]
+__all__ = [
+    "MODEL",
+    "PROGRESS_COLUMNS",
+    "RunDir",
+    "progress_csv",
+    "read_json_object",
+    "read_json_or_none",
+]

@@ -155,18 +155,7 @@ class TrainConfig:
     @classmethod
     def load(cls, path: str | Path, overrides: Iterable[str] = ()) -> TrainConfig:
         """Load a YAML/JSON config file and apply ``key=value`` overrides."""
-        p = Path(path)
-        try:
-            data = yaml.safe_load(p.read_text(encoding="utf-8")) or {}
-        except OSError as exc:
-            raise ConfigError(f"config: cannot read {p}: {exc.strerror}") from exc
-        except UnicodeDecodeError:
-            raise ConfigError(f"config: {p} is not a text file (YAML or JSON)") from None
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"config: {p} is not valid YAML: {exc}") from exc
-        if not isinstance(data, dict):
-            raise ConfigError(f"config: {p} must hold a mapping of keys to values")
-        return cls.from_dict(apply_overrides(data, overrides))
+        return cls.from_dict(apply_overrides(read_config_file(path), overrides))
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready copy (the inverse of :meth:`from_dict`)."""
@@ -300,6 +289,27 @@ def make_core(config: TrainConfig, num_envs: int | None = None) -> Any:
     """Instantiate the batched core of ``config.env`` with its options."""
     n = config.n_envs if num_envs is None else num_envs
     return config.profile.make_core(n, config.env_options)
+
+
+def read_config_file(path: str | Path, what: str = "config") -> dict[str, Any]:
+    """The mapping in a YAML (or JSON) config file; an empty file is an empty mapping.
+
+    Raises:
+        ConfigError: The file cannot be read, is not text, is not YAML, or holds no mapping
+            (the message starts with ``what`` and names the file).
+    """
+    p = Path(path)
+    try:
+        data = yaml.safe_load(p.read_text(encoding="utf-8")) or {}
+    except OSError as exc:
+        raise ConfigError(f"{what}: cannot read {p}: {exc.strerror}") from exc
+    except UnicodeDecodeError:
+        raise ConfigError(f"{what}: {p} is not a text file (YAML or JSON)") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{what}: {p} is not valid YAML: {' '.join(str(exc).split())}") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"{what}: {p} must hold a mapping of keys to values")
+    return data
 
 
 def apply_overrides(data: Mapping[str, Any], overrides: Iterable[str]) -> dict[str, Any]:

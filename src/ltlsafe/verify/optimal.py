@@ -47,7 +47,6 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-import yaml
 
 from ltlsafe.errors import ConfigError
 from ltlsafe.verify.check import check
@@ -450,16 +449,9 @@ def load_config(path: str | Path, overrides: Iterable[str] = (), spec: str | Non
     Raises:
         ConfigError: unreadable file, not a mapping, or a bad key/value (named).
     """
-    p = Path(path)
-    try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8")) or {}
-    except OSError as exc:
-        raise ConfigError(f"config: cannot read {p}: {exc.strerror}") from exc
-    except UnicodeDecodeError:
-        raise ConfigError(f"config: {p} is not a text file (YAML or JSON)") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"config: {p} is not valid YAML: {' '.join(str(exc).split())}") from exc
-    return _config_from(data, overrides, spec, where=str(p))
+    from ltlsafe.train.config import read_config_file
+
+    return _config_from(read_config_file(path), overrides, spec, where=str(path))
 
 
 def _config_from(data: Any, overrides: Iterable[str], spec: str | None, where: str) -> Any:
