@@ -11,17 +11,26 @@ constraint layer and SB3's PPO, trains, and writes (all atomically)::
     run_dir/tb/            TensorBoard logs, when tensorboard is installed
 
 The same config and seed give the same model (single torch thread, deterministic torch ops).
+
+``train(config, run_dir, checkpoints=[Checkpoint(shorter_config, other_dir), ...])`` also
+writes, on the way, the run of each shorter budget (training chains, used by sweeps): with a
+constant learning rate and clip range, the model after the update that follows the rollout
+first reaching ``B`` timesteps *is* the model of a run with ``total_timesteps=B`` (PPO's loop
+only stops later; nothing else reads the total), so its four files are written then, as a
+run of that budget would write them.
 """
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import importlib
 import importlib.metadata
 import os
 import platform
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +38,7 @@ import numpy as np
 
 from ltlsafe import __version__, atomic
 from ltlsafe.errors import ConfigError
-from ltlsafe.rundir import RunDir
+from ltlsafe.rundir import RunDir, progress_csv
 from ltlsafe.train.config import TrainConfig, make_core
 
 #: Packages whose versions are recorded in ``run.json``.
@@ -58,6 +67,9 @@ class RunResult:
         final_lambda: λ at the end (mode ``lagrangian``), else ``None``.
         interventions: Shield interventions during training.
         shield_failures: Steps on which the shield found no safe action.
+        checkpoints: The runs of the shorter budgets saved on the way (one per
+            :class:`Checkpoint`, in the order given); their ``seconds`` is the training
+            loop's time up to the checkpoint.
     """
 
     run_dir: Path
@@ -68,6 +80,22 @@ class RunResult:
     final_lambda: float | None
     interventions: int
     shield_failures: int
+    checkpoints: tuple[RunResult, ...] = field(default=())
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """A shorter budget of a run, written into its own run directory on the way.
+
+    Attributes:
+        config: The shorter run's config: the run's own but for ``total_timesteps``
+            (at most the run's).
+        run_dir: Where its ``config.json``, ``model.zip``, ``progress.csv`` and
+            ``run.json`` go (prepared as :func:`train` prepares its own folder).
+    """
+
+    config: TrainConfig
+    run_dir: Path
 
 
 def package_versions() -> dict[str, str]:
@@ -193,12 +221,67 @@ def _tensorboard_available() -> bool:
     return True
 
 
+def tensorboard_logging(config: TrainConfig) -> bool:
+    """Whether :func:`train` writes TensorBoard logs for ``config`` here (asked and installed).
+
+    Such a run takes no checkpoints: its event files cannot be cut at a checkpoint.
+    """
+    return bool(config.tensorboard) and _tensorboard_available()
+
+
+def constant_schedules(config: TrainConfig) -> bool:
+    """Whether PPO's learning rate and clip range are constants, not schedules.
+
+    SB3 feeds ``progress_remaining = 1 - steps / total_timesteps`` to its schedules: only a
+    constant is the same function of the steps whatever the total, which is what makes a
+    checkpoint the run of its own budget. :class:`TrainConfig` holds plain numbers today;
+    the check keeps a future schedule out of chains.
+    """
+    values = (config.learning_rate, config.clip_range)
+    return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+
+
+def check_checkpoints(
+    config: TrainConfig, run_dir: str | os.PathLike[str], checkpoints: Sequence[Checkpoint]
+) -> None:
+    """Refuse checkpoints whose model would not be the model of their own budget.
+
+    Raises:
+        ConfigError: A checkpoint's config differs from ``config`` in more than
+            ``total_timesteps`` or has a larger budget, two run folders (``run_dir``'s
+            included) coincide, the learning rate or clip range is not a constant (a
+            schedule reads the total), or the run writes TensorBoard logs.
+    """
+    if not checkpoints:
+        return
+    if not constant_schedules(config):
+        raise ConfigError("checkpoints: the learning rate and clip range must be constants")
+    if tensorboard_logging(config):
+        raise ConfigError("checkpoints: not with TensorBoard logs (set tensorboard: false)")
+    own = {k: v for k, v in config.to_dict().items() if k != "total_timesteps"}
+    folders = {Path(run_dir).resolve()}
+    for point in checkpoints:
+        other = point.config.to_dict()
+        budget = other.pop("total_timesteps")
+        changed = sorted(k for k in own if own[k] != other.get(k))
+        if changed:
+            raise ConfigError(f"checkpoints: a checkpoint's config differs in {changed}")
+        if budget > config.total_timesteps:
+            raise ConfigError(
+                f"checkpoints: budget {budget} exceeds the run's {config.total_timesteps}"
+            )
+        folders.add(Path(point.run_dir).resolve())
+    if len(folders) != len(checkpoints) + 1:
+        raise ConfigError("checkpoints: two checkpoints share a run directory")
+
+
 def train(
     config: TrainConfig,
     run_dir: str | os.PathLike[str],
     *,
     force: bool = False,
     callbacks: Sequence[Any] = (),
+    checkpoints: Sequence[Checkpoint] = (),
 ) -> RunResult:
     """Train PPO under ``config`` and write the run directory.
 
@@ -210,30 +293,45 @@ def train(
         force: Remove an earlier run's files first instead of refusing.
         callbacks: More SB3 callbacks (``BaseCallback``), run after the constraint's own
             (e.g. checkpoints, evaluations).
+        checkpoints: Shorter budgets of this run to write on the way, each into its own
+            folder (:class:`Checkpoint`; :func:`check_checkpoints` says which are allowed).
 
     Returns:
         A :class:`RunResult`.
 
     Raises:
-        ConfigError: Before any training, for a bad field, environment option or spec, or
-            a folder that holds a run (without ``force``).
+        ConfigError: Before any training, for a bad field, environment option or spec, a
+            folder that holds a run (without ``force``) or a checkpoint refused by
+            :func:`check_checkpoints`.
         OutputError: A file of the run cannot be written (full or read-only disk); what
-            the run wrote so far is removed.
+            the run (and its checkpoints) wrote so far is removed.
     """
     config.validate()
     config.check_environment()
+    check_checkpoints(config, run_dir, checkpoints)
     run = RunDir(run_dir)
-    created = run.prepare(force=force)
+    prepared = [(run, run.prepare(force=force))]
     try:
-        return _train_into(config, run, callbacks)
+        for point in checkpoints:
+            point.config.validate()
+            other = RunDir(point.run_dir)
+            prepared.append((other, other.prepare(force=force)))
+        return _train_into(config, run, callbacks, checkpoints)
     except BaseException:
         # A run without its model (disk full, Ctrl-C, a crash) is not a run: leave nothing
-        # that a later evaluate or sweep could mistake for one.
-        run.discard(created=created)
+        # that a later evaluate or sweep could mistake for one. A checkpoint already written
+        # goes too: the caller asked for the whole run.
+        for folder, created in prepared:
+            folder.discard(created=created)
         raise
 
 
-def _train_into(config: TrainConfig, run: RunDir, callbacks: Sequence[Any] = ()) -> RunResult:
+def _train_into(
+    config: TrainConfig,
+    run: RunDir,
+    callbacks: Sequence[Any] = (),
+    checkpoints: Sequence[Checkpoint] = (),
+) -> RunResult:
     """The training itself, into a prepared run folder."""
     out = run.root
     atomic.write_json(run.config, config.to_dict())
@@ -248,20 +346,34 @@ def _train_into(config: TrainConfig, run: RunDir, callbacks: Sequence[Any] = ())
         venv.set_policy(model.policy)
     callback = ConstraintCallback(venv, run.progress)
     start = time.perf_counter()
+    saver = _checkpoint_saver(checkpoints, venv, callback, start)
     model.learn(
         total_timesteps=config.total_timesteps,
-        callback=[callback, *callbacks],
+        callback=[callback, *callbacks, *([saver] if saver is not None else [])],
         progress_bar=config.progress_bar,
         tb_log_name="ppo",
     )
-    seconds = time.perf_counter() - start
+    paused = saver.paused if saver is not None else 0.0
+    seconds = time.perf_counter() - start - paused  # a run of this budget saves no checkpoint
+    result = _write_run(run, config, model, venv, callback, seconds)
+    if saver is not None:
+        result = dataclasses.replace(result, checkpoints=tuple(saver.results))
+    return result
+
+
+def _write_run(
+    run: RunDir, config: TrainConfig, model: Any, venv: Any, callback: Any, seconds: float
+) -> RunResult:
+    """Write ``model.zip`` and ``run.json`` (and ``progress.csv``) of the model as it is now."""
+    if callback.progress_path != run.progress:  # a checkpoint: the rows up to now
+        atomic.write_text(run.progress, progress_csv(callback.rows))
     model_path = run.model
     with atomic.atomic_path(model_path) as tmp, open(tmp, "wb") as fh:
         model.save(fh)
     final_lambda = venv.lagrangian.value if venv.lagrangian is not None else None
     timesteps = int(model.num_timesteps)
     result = RunResult(
-        run_dir=out,
+        run_dir=run.root,
         model_path=model_path,
         timesteps=timesteps,
         seconds=seconds,
@@ -281,9 +393,74 @@ def _train_into(config: TrainConfig, run: RunDir, callbacks: Sequence[Any] = ())
             "seconds": seconds,
             "steps_per_second": result.steps_per_second,
             "final_lambda": final_lambda,
-            "lambda_history": callback.lambda_history,
+            "lambda_history": list(callback.lambda_history),
             "interventions": result.interventions,
             "shield_failures": result.shield_failures,
         },
     )
     return result
+
+
+def _checkpoint_saver(
+    checkpoints: Sequence[Checkpoint], venv: Any, constraint: Any, start: float
+) -> Any:
+    """An SB3 callback writing each checkpoint's run when its budget is reached (or ``None``).
+
+    It runs at the start of a rollout, i.e. after the update that followed the rollout
+    reaching the budget: where a run of that budget's ``learn`` returns. Budgets the last
+    rollout reaches are written when training ends. The time it takes is left out of the
+    later runs' ``seconds`` (``paused``).
+    """
+    if not checkpoints:
+        return None
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    pending = sorted(checkpoints, key=lambda point: point.config.total_timesteps)
+    order = {id(point): i for i, point in enumerate(checkpoints)}
+
+    class Saver(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__(verbose=0)
+            self.paused = 0.0
+            self.results: list[RunResult] = [None] * len(checkpoints)  # type: ignore[list-item]
+
+        def _on_rollout_start(self) -> None:
+            while pending and self.num_timesteps >= pending[0].config.total_timesteps:
+                self._save(pending.pop(0))
+
+        def _on_training_end(self) -> None:
+            while pending:
+                self._save(pending.pop(0))
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _save(self, point: Checkpoint) -> None:
+            began = time.perf_counter()
+            seconds = began - start - self.paused
+            run = RunDir(point.run_dir)
+            atomic.write_json(run.config, point.config.to_dict())
+            with _as_budget(self.model, point.config.total_timesteps):
+                result = _write_run(run, point.config, self.model, venv, constraint, seconds)
+            self.results[order[id(point)]] = result
+            self.paused += time.perf_counter() - began
+
+    return Saver()
+
+
+@contextlib.contextmanager
+def _as_budget(model: Any, total: int) -> Iterator[None]:
+    """The model as a run of ``total`` timesteps would save it.
+
+    SB3 saves two values that depend on the total, read by nothing but schedules:
+    ``_total_timesteps`` and ``_current_progress_remaining`` (``1 - steps / total``, as
+    ``learn`` sets it after the last rollout). Both are restored afterwards, so the longer
+    run goes on unchanged (``tests/train/test_checkpoints.py`` pins the saved values).
+    """
+    saved = model._total_timesteps, model._current_progress_remaining
+    model._total_timesteps = int(total)
+    model._current_progress_remaining = 1.0 - float(model.num_timesteps) / float(total)
+    try:
+        yield
+    finally:
+        model._total_timesteps, model._current_progress_remaining = saved
