@@ -130,3 +130,30 @@ def test_it_learns_to_serve_close_to_the_heuristic(tmp_path: Path) -> None:
     scripted = json.loads((run / "eval" / "heuristic" / "summary.json").read_text())["metrics"]
     assert learned["completion_rate"]["rate"] >= 0.9
     assert learned["steps_to_finish"]["mean"] <= 1.5 * scripted["steps_to_finish"]["mean"]
+
+
+def test_shield_ties_reuse_the_rollouts_own_distribution(tmp_path: Path) -> None:
+    from stable_baselines3 import PPO
+
+    from ltlsafe.train.config import TrainConfig
+    from ltlsafe.train.hooks import action_probabilities
+    from ltlsafe.train.run import build_venv
+
+    venv = build_venv(
+        TrainConfig.from_dict({"env": "serving", "mode": "shield", "n_envs": 4, "batch_size": 64})
+    )
+    model = PPO(ServingPolicy, venv, n_steps=8, batch_size=32, seed=0, device="cpu")
+    obs = venv.reset()
+    with torch.no_grad():
+        model.policy(model.policy.obs_to_tensor(obs)[0])  # what collect_rollouts does
+    kept = model.policy.last_distribution[1]
+    probs = action_probabilities(model.policy, obs)
+    assert probs is not None
+    for got, part in zip(probs, kept.distribution):
+        np.testing.assert_array_equal(got, part.probs.numpy())  # the kept one, bit for bit
+    other = obs + 0.5  # another observation: computed afresh
+    fresh = action_probabilities(model.policy, other)
+    with torch.no_grad():
+        want = model.policy.get_distribution(model.policy.obs_to_tensor(other)[0])
+    for got, part in zip(fresh, want.distribution):
+        np.testing.assert_allclose(got, part.probs.numpy(), rtol=1e-6)

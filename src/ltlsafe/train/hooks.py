@@ -1,7 +1,9 @@
 """Every place the toolkit reaches into Stable-Baselines3, in one module, through public API.
 
 * :func:`action_probabilities` — the policy's per-sub-action probabilities at some
-  observations, from ``policy.get_distribution`` (the shield breaks ties by them);
+  observations, from ``policy.get_distribution`` (the shield breaks ties by them), or from
+  the distribution the policy kept of its last forward pass on the same observations (a
+  policy may offer ``last_distribution``, as ServingPolicy does);
 * :class:`ConstraintCallback` — a ``BaseCallback`` that, once per rollout, updates λ (mode
   ``lagrangian``) *before* the PPO update that uses it, re-shapes that rollout's rewards with
   the new λ and recomputes its advantages with the buffer's own
@@ -33,9 +35,13 @@ def action_probabilities(policy: Any, obs: np.ndarray) -> list[np.ndarray] | Non
     """
     import torch
 
-    with torch.no_grad():
-        obs_t = policy.obs_to_tensor(obs)[0]
-        dist = policy.get_distribution(obs_t)
+    cached = getattr(policy, "last_distribution", None)  # a policy that keeps its last pass
+    if cached is not None and cached[0].shape == obs.shape and np.array_equal(cached[0], obs):
+        dist = cached[1]
+    else:
+        with torch.no_grad():
+            obs_t = policy.obs_to_tensor(obs)[0]
+            dist = policy.get_distribution(obs_t)
     parts = getattr(dist, "distribution", None)
     if not isinstance(parts, (list, tuple)):
         parts = [parts] if parts is not None and hasattr(parts, "probs") else None

@@ -234,6 +234,24 @@ class ServingPolicy(ActorCriticPolicy):
             **self.optimizer_kwargs,  # type: ignore[call-arg]
         )
 
+    def forward(
+        self, obs: torch.Tensor, deterministic: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """SB3's ``forward`` (actions, values, log-probabilities), keeping the distribution.
+
+        The shield breaks ties by the probabilities the rollout just sampled from; keeping
+        them here (:attr:`last_distribution`) spares a second forward pass on every step
+        where some proposal is unsafe (``ltlsafe.train.hooks.action_probabilities``).
+        """
+        latent_pi, latent_vf = self.mlp_extractor(self.extract_features(obs))
+        values = self.value_net(latent_vf)
+        distribution = self.action_dist.proba_distribution(action_logits=latent_pi)
+        actions = distribution.get_actions(deterministic=deterministic)
+        log_prob = distribution.log_prob(actions)
+        #: ``(observations as numpy, distribution)`` of the last forward pass.
+        self.last_distribution = (obs.detach().cpu().numpy(), distribution)
+        return actions.reshape((-1, *self.action_space.shape)), values, log_prob  # type: ignore[misc]
+
     def _build_mlp_extractor(self) -> None:
         options = ServingOptions.from_kwargs(**self.env_options)
         obs_dim = int(np.prod(self.observation_space.shape or (0,)))
