@@ -30,6 +30,7 @@ from ltlsafe.atomic import json_number
 from ltlsafe.experiments.grid import Cell
 
 if TYPE_CHECKING:
+    from ltlsafe.train.run import RunResult
     from ltlsafe.verify.pipeline import VerifyReport
 
 # summary.json metric name → our quantity name.
@@ -52,18 +53,32 @@ def run_cell(cell: Cell, run_dir: Path) -> dict[str, Any]:
     """Train, evaluate and verify ``cell`` in ``run_dir``; the flat metrics row."""
     import torch
 
-    from ltlsafe.train import TrainConfig, evaluate, train
+    from ltlsafe.train import TrainConfig, train
 
     torch.set_num_threads(1)
     config = TrainConfig.from_dict(cell.config())
-    metrics: dict[str, Any] = {}
-
     start = time.perf_counter()
     result = train(config, run_dir)
-    metrics["time_train_s"] = time.perf_counter() - start
+    return finish_cell(cell, run_dir, result, time.perf_counter() - start)
+
+
+def finish_cell(
+    cell: Cell, run_dir: Path, result: RunResult, train_seconds: float
+) -> dict[str, Any]:
+    """Everything of a cell after its training: evaluate, verify; the flat metrics row.
+
+    Args:
+        cell: The cell.
+        run_dir: Its run directory, holding the trained run.
+        result: What training returned for this run.
+        train_seconds: The ``time_train_s`` to record.
+    """
+    metrics: dict[str, Any] = {"time_train_s": train_seconds}
     metrics["train_steps_per_s"] = float(getattr(result, "steps_per_second", float("nan")))
     if getattr(result, "final_lambda", None) is not None:
         metrics["final_lambda"] = float(result.final_lambda)  # type: ignore[arg-type]
+
+    from ltlsafe.train import evaluate
 
     start = time.perf_counter()
     summary = evaluate(

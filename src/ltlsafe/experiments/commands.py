@@ -95,6 +95,12 @@ def _engine_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-display", action="store_true", help="no live display (one line per cell)"
     )
+    parser.add_argument(
+        "--no-chain",
+        action="store_true",
+        help="train every cell from scratch (default: cells that differ only in "
+        "total_timesteps share one training; the sweep file's chain: false does the same)",
+    )
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -115,6 +121,7 @@ def _sweep(args: argparse.Namespace) -> int:
         cell_fn=args.cell,
         display="lines" if args.no_display else True,
         cell_timeout=args.cell_timeout,
+        chain=not args.no_chain,
     )
     print(
         f"sweep {spec.experiment}: {summary.count('ok')} ok, {summary.count('failed')} failed, "
@@ -143,6 +150,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         cell_fn=args.cell,
         display="lines" if args.no_display else True,
         cell_timeout=args.cell_timeout,
+        chain=not args.no_chain,
     )
     print(result.describe())
     return 1 if result.failed else 0

@@ -10,7 +10,9 @@ config validates them when a cell runs, so the grid stays independent of its fie
 
 A ``quick`` section holds a smaller budget with the same outputs: it may replace ``seeds``,
 ``grid``, ``evaluate``, ``verify``, merge into ``base`` and scale numeric axes
-(``scale: {total_timesteps: 0.05}``). :func:`expand` is pure: the same mapping gives the same
+(``scale: {total_timesteps: 0.05}``). ``chain: false`` at the top level stops cells that
+differ only in ``total_timesteps`` from sharing one training (default true;
+:mod:`ltlsafe.experiments.chain`). :func:`expand` is pure: the same mapping gives the same
 cells in the same order, which is what makes resumed and Ray sweeps line up with local ones.
 
 Example::
@@ -49,6 +51,7 @@ TOP_LEVEL_KEYS = (
     "select",
     "report",
     "quick",
+    "chain",
 )
 BLOCK_KEYS = ("name", "paired", "product", "set")
 QUICK_KEYS = ("seeds", "grid", "evaluate", "verify", "base", "scale", "select", "report")
@@ -143,6 +146,8 @@ class SweepSpec:
         report: Free-form report settings (passed to the report builder).
         description: One line describing the sweep.
         quick: Whether the ``quick`` budget was applied.
+        chain: Whether cells that differ only in ``total_timesteps`` may share one training
+            (the file's top-level ``chain``, default true; ``ltlsafe.experiments.chain``).
     """
 
     experiment: str
@@ -151,6 +156,7 @@ class SweepSpec:
     report: dict[str, Any] = field(default_factory=dict)
     description: str = ""
     quick: bool = False
+    chain: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready summary (what the sweep writes as ``sweep.json``)."""
@@ -158,6 +164,7 @@ class SweepSpec:
             "experiment": self.experiment,
             "description": self.description,
             "quick": self.quick,
+            "chain": self.chain,
             "select": dict(self.select),
             "report": dict(self.report),
             "cells": [c.run_id for c in self.cells],
@@ -216,6 +223,9 @@ def expand(data: Mapping[str, Any], *, quick: bool = False) -> SweepSpec:
     verify = {**DEFAULT_VERIFY, **_mapping(spec.get("verify"), "verify", VERIFY_KEYS)}
     select = _mapping(spec.get("select"), "select", SELECT_KEYS)
     report = spec.get("report") or {}
+    chain = spec.get("chain", True)
+    if not isinstance(chain, bool):
+        raise ConfigError(f"sweep config field 'chain' must be true or false, got {chain!r}")
     seeds = _seeds(spec.get("seeds", [0]))
     blocks = spec.get("grid")
     if blocks is None:
@@ -266,6 +276,7 @@ def expand(data: Mapping[str, Any], *, quick: bool = False) -> SweepSpec:
         report=dict(report) if isinstance(report, dict) else {},
         description=str(spec.get("description") or ""),
         quick=quick,
+        chain=chain,
     )
 
 

@@ -1,10 +1,13 @@
-"""The local engine: sweep cells on a pool of reused worker processes.
+"""The local engine: sweep tasks (cells, or training chains of cells) on a pool of reused
+worker processes.
 
 A worker that dies (killed, out of memory) breaks the pool: the driver starts a new pool,
-retries the cells that were in flight (free for the bystanders, once for the cell whose
-worker died) and records a cell that kills its worker twice as failed. A cell that runs
-past ``--cell-timeout`` is stopped by an alarm inside its worker; one stuck in C code past
-the driver's deadline has its worker killed, and is recorded as timed out, not retried.
+retries the tasks that were in flight (free for the bystanders, once for the task whose
+worker died) and records a cell that kills its worker twice as failed; of a chain, only the
+members not yet complete are retried (as a smaller chain) or recorded. A task that runs
+past ``--cell-timeout`` (k times that for a chain of k cells) is stopped by an alarm inside
+its worker; one stuck in C code past the driver's deadline has its worker killed, and is
+recorded as timed out, not retried.
 
 Workers end with their driver: each watches the driver's pid (a pidfd on Linux, polling
 elsewhere) and, on Linux, also asks the kernel for SIGKILL when its parent dies, so a
@@ -28,9 +31,16 @@ from concurrent.futures.process import BrokenProcessPool
 from multiprocessing.process import BaseProcess
 from pathlib import Path
 
+from ltlsafe.experiments.chain import (
+    Task,
+    chain_timeout_message,
+    execute_task,
+    member_dirs,
+    unfinished,
+)
 from ltlsafe.experiments.grid import Cell
 from ltlsafe.experiments.progress import SweepProgress
-from ltlsafe.experiments.protocol import CellOutcome, execute_cell, record_failure, timeout_message
+from ltlsafe.experiments.protocol import CellOutcome, record_failure, timeout_message
 
 MAX_ATTEMPTS = 2  # a cell whose worker dies twice is recorded as failed
 STOP_TIMEOUT_S = 10.0  # for a broken pool to stop its workers
@@ -44,14 +54,15 @@ def deadline_grace(timeout: float) -> float:
 
 
 def run_local(
-    todo: Sequence[Cell],
+    todo: Sequence[Task],
     runs: Path,
     cell_fn: str,
     workers: int,
     progress: SweepProgress,
     timeout: float | None = None,
 ) -> dict[str, CellOutcome]:
-    """Run ``todo`` on local worker processes; the outcomes by run id."""
+    """Run the tasks ``todo`` (cells or chains) on local worker processes; the outcomes by
+    run id. ``timeout`` is per cell (a chain of k cells gets k times as long)."""
     return _LocalRun(runs, cell_fn, workers, progress, timeout).run(todo)
 
 
@@ -73,8 +84,8 @@ class _LocalRun:
         self.timeout = timeout
         self.results: dict[str, CellOutcome] = {}
         self.attempts: collections.Counter[str] = collections.Counter()
-        self.timed_out: set[str] = set()
-        self.pending: collections.deque[Cell] = collections.deque()
+        self.timed_out: set[str] = set()  # task keys
+        self.pending: collections.deque[Task] = collections.deque()
         # forkserver: workers start from a clean interpreter (torch and fork do not mix) but
         # start faster than "spawn"; both exist on Linux. Elsewhere fall back to spawn.
         methods = multiprocessing.get_all_start_methods()
@@ -82,65 +93,67 @@ class _LocalRun:
             "forkserver" if "forkserver" in methods else "spawn"
         )
 
-    def run(self, todo: Sequence[Cell]) -> dict[str, CellOutcome]:
+    def run(self, todo: Sequence[Task]) -> dict[str, CellOutcome]:
         self.pending.extend(todo)
         while self.pending:
             self._one_pool()
         return self.results
 
+    def _submit(self, executor: ProcessPoolExecutor, task: Task) -> Future[list[CellOutcome]]:
+        return executor.submit(
+            execute_task,
+            self.cell_fn,
+            [cell.to_dict() for cell in task.cells],
+            member_dirs(task, self.runs),
+            self.timeout,
+        )
+
     def _one_pool(self) -> None:
-        """Run cells on one pool until the queue is empty or the pool breaks."""
+        """Run tasks on one pool until the queue is empty or the pool breaks."""
         size = min(self.workers, max(1, len(self.pending)))
         pool = _PoolWorkers(size)
         executor = ProcessPoolExecutor(
             size, mp_context=self.context, initializer=init_worker, initargs=(os.getpid(),)
         )
-        in_flight: dict[Future[CellOutcome], Cell] = {}
+        in_flight: dict[Future[list[CellOutcome]], Task] = {}
         started: dict[str, float] = {}
         broken = False
         culprits: set[str] | None = None
         try:
             while self.pending or in_flight:
                 # Submit no more than there are workers, so "running" in the display is true
-                # and, when the pool breaks, the cells in flight are exactly the ones to retry.
+                # and, when the pool breaks, the tasks in flight are exactly the ones to retry.
                 while self.pending and not broken and len(in_flight) < self.workers:
-                    cell = self.pending.popleft()
+                    task = self.pending.popleft()
                     try:
-                        future = executor.submit(
-                            execute_cell,
-                            self.cell_fn,
-                            cell.to_dict(),
-                            str(self.runs / cell.run_id),
-                            self.timeout,
-                        )
+                        future = self._submit(executor, task)
                     except BrokenProcessPool:  # a worker died since the last wait
-                        self.pending.appendleft(cell)
+                        self.pending.appendleft(task)
                         broken = True
                         break
                     pool.track()
-                    in_flight[future] = cell
-                    started[cell.run_id] = time.monotonic()
-                    self.progress.start(cell.run_id)
+                    in_flight[future] = task
+                    started[task.key] = time.monotonic()
+                    self.progress.start_task(task, self.runs)
                 if not in_flight:
                     break
                 done, _ = wait(in_flight, timeout=0.5, return_when=FIRST_COMPLETED)
+                self.progress.poll()
                 self.progress.refresh()
                 self._enforce_deadlines(pool, in_flight.values(), started)
                 for future in done:
-                    cell = in_flight.pop(future)
+                    task = in_flight.pop(future)
                     try:
-                        outcome = future.result()
+                        outcomes = future.result()
                     except BrokenProcessPool:
                         broken = True
-                        if culprits is None:  # judge every cell of the broken pool at once
-                            cells = [cell, *in_flight.values()]
-                            culprits = pool.culprits(executor, cells, self.runs)
-                        retry = self._after_broken_pool(cell, cell.run_id in culprits)
-                        if retry:
-                            continue
-                        outcome = self.results[cell.run_id]
-                    self.results[cell.run_id] = outcome
-                    self.progress.finish(outcome)
+                        if culprits is None:  # judge every task of the broken pool at once
+                            tasks = [task, *in_flight.values()]
+                            culprits = pool.culprits(executor, tasks, self.runs)
+                        outcomes = self._after_broken_pool(task, task.key in culprits)
+                    for outcome in outcomes:
+                        self.results[outcome.run_id] = outcome
+                        self.progress.finish(outcome)
                 if broken and not in_flight:
                     break
         except BaseException:
@@ -152,39 +165,53 @@ class _LocalRun:
         else:
             executor.shutdown(wait=True, cancel_futures=True)
 
-    def _after_broken_pool(self, cell: Cell, charged: bool) -> bool:
-        """Requeue a cell of a broken pool (``True``) or record its failure (``False``)."""
-        run_dir = self.runs / cell.run_id
-        if cell.run_id in self.timed_out:  # its worker was killed on purpose: no retry
+    def _after_broken_pool(self, task: Task, charged: bool) -> list[CellOutcome]:
+        """The outcomes of a task of a broken pool: its members that ended, and the others
+        recorded as failed, or requeued (as a task of those members)."""
+        ended, again = unfinished(task, self.runs)
+        if not again:
+            return ended
+        if task.key in self.timed_out:  # its worker was killed on purpose: no retry
             assert self.timeout is not None  # only set with a timeout
-            self.results[cell.run_id] = record_failure(cell, run_dir, timeout_message(self.timeout))
-            return False
-        # Bystanders retry free; a culprit is retried once, then recorded.
-        self.attempts[cell.run_id] += int(charged)
-        if not charged or self.attempts[cell.run_id] < MAX_ATTEMPTS:
-            self.progress.retry(cell.run_id)
-            self.pending.appendleft(cell)
-            return True
-        why = f"worker process died {self.attempts[cell.run_id]} times while running"
-        why += " this cell (killed or crashed)"
-        self.results[cell.run_id] = record_failure(cell, run_dir, why)
-        return False
+            return ended + self._record(again, self._timeout_message(task))
+        # Bystanders retry free; a culprit is retried once, then recorded. A chain's members
+        # share its worker: each is charged.
+        for cell in again:
+            self.attempts[cell.run_id] += int(charged)
+        if not charged or max(self.attempts[c.run_id] for c in again) < MAX_ATTEMPTS:
+            for cell in again:
+                self.progress.retry(cell.run_id)
+            self.pending.appendleft(Task(tuple(again)))
+            return ended
+        times = max(self.attempts[c.run_id] for c in again)
+        why = f"worker process died {times} times while running"
+        why += " this cell (killed or crashed)" if not task.chained else " its training chain"
+        return ended + self._record(again, why)
+
+    def _record(self, cells: Sequence[Cell], message: str) -> list[CellOutcome]:
+        return [record_failure(cell, self.runs / cell.run_id, message) for cell in cells]
+
+    def _timeout_message(self, task: Task) -> str:
+        assert self.timeout is not None
+        if task.chained:
+            return chain_timeout_message(self.timeout, len(task.cells))
+        return timeout_message(self.timeout)
 
     def _enforce_deadlines(
-        self, pool: _PoolWorkers, cells: Iterable[Cell], started: dict[str, float]
+        self, pool: _PoolWorkers, tasks: Iterable[Task], started: dict[str, float]
     ) -> None:
-        """Kill the worker of a cell that outlived its timeout and its alarm."""
-        if self.timeout is None:
-            return
-        limit = self.timeout + deadline_grace(self.timeout)
+        """Kill the worker of a task that outlived its timeout and its alarm."""
         now = time.monotonic()
-        for cell in list(cells):
-            if cell.run_id in self.timed_out or now - started[cell.run_id] <= limit:
+        for task in list(tasks):
+            limit = task.timeout(self.timeout)
+            if limit is None or task.key in self.timed_out:
                 continue
-            pid = _worker_pid(self.runs / cell.run_id)
+            if now - started[task.key] <= limit + deadline_grace(limit):
+                continue
+            pid = _worker_pid(self.runs / task.key)
             process = pool.processes.get(pid) if pid is not None else None
             if process is not None:
-                self.timed_out.add(cell.run_id)
+                self.timed_out.add(task.key)
                 process.kill()
 
 
@@ -212,17 +239,18 @@ class _PoolWorkers:
                 if process not in self._others and process.pid is not None:
                     self.processes.setdefault(process.pid, process)
 
-    def culprits(self, executor: ProcessPoolExecutor, cells: list[Cell], runs: Path) -> set[str]:
-        """Run ids to charge with a broken pool: cells whose worker (``worker.pid``) died not by
-        the pool's SIGTERM (bystanders' fate); else those not known to have started in it."""
+    def culprits(self, executor: ProcessPoolExecutor, tasks: list[Task], runs: Path) -> set[str]:
+        """Task keys to charge with a broken pool: tasks whose worker (``worker.pid`` of the
+        first member) died not by the pool's SIGTERM (bystanders' fate); else those not known
+        to have started in it."""
         codes = self.stop(executor)
         started, unknown = set(), set()
-        for cell in cells:
-            pid = _worker_pid(runs / cell.run_id)
+        for task in tasks:
+            pid = _worker_pid(runs / task.key)
             if pid is None or pid not in self.processes:
-                unknown.add(cell.run_id)
+                unknown.add(task.key)
             elif codes.get(pid) != -signal.SIGTERM:
-                started.add(cell.run_id)
+                started.add(task.key)
         return started or unknown
 
     def stop(self, executor: ProcessPoolExecutor) -> dict[int, int | None]:

@@ -119,6 +119,19 @@ def execute_cell(
     """
     cell = Cell.from_dict(cell_data)
     path = Path(run_dir)
+    begin_cell(cell, path)
+    start = time.perf_counter()
+    try:
+        with alarm(timeout):
+            fn = resolve_cell_fn(cell_fn)
+            metrics = dict(fn(cell, path))
+    except Exception as exc:
+        return write_failed(cell, path, time.perf_counter() - start, exc)
+    return write_ok(cell, path, time.perf_counter() - start, metrics)
+
+
+def begin_cell(cell: Cell, path: Path) -> None:
+    """Start a cell's folder afresh: ``cell.json`` first, then ``worker.pid``."""
     if path.exists():
         shutil.rmtree(path)  # a partial run from an interrupted attempt: never trust it
     path.mkdir(parents=True)
@@ -126,23 +139,49 @@ def execute_cell(
     # Which process runs the cell: when a worker dies, the driver charges the retry to the
     # cell whose worker died, not to the innocent cells the broken pool took down with it.
     write_text(path / "worker.pid", f"{os.getpid()}\n")
-    start = time.perf_counter()
-    try:
-        with _alarm(timeout):
-            fn = resolve_cell_fn(cell_fn)
-            metrics = dict(fn(cell, path))
-    except Exception as exc:
-        elapsed = time.perf_counter() - start
-        message = f"{type(exc).__name__}: {exc}"
-        if isinstance(exc, CellTimeout):
-            message = str(exc)
-        write_text(path / "error.txt", traceback.format_exc())
-        write_json(path / "result.json", result_record(cell, "failed", elapsed, {}, message))
-        return CellOutcome(cell.run_id, "failed", elapsed, message)
-    elapsed = time.perf_counter() - start
-    write_json(path / "result.json", result_record(cell, "ok", elapsed, metrics, ""))
+
+
+def write_ok(
+    cell: Cell,
+    path: Path,
+    elapsed: float,
+    metrics: Mapping[str, Any],
+    extra: Mapping[str, Any] | None = None,
+) -> CellOutcome:
+    """A finished cell: ``result.json`` (``extra`` keys beside the record's), then ``DONE``."""
+    record = {**result_record(cell, "ok", elapsed, metrics, ""), **(extra or {})}
+    write_json(path / "result.json", record)
     write_text(path / "DONE", _now() + "\n")
     return CellOutcome(cell.run_id, "ok", elapsed, "")
+
+
+def write_failed(
+    cell: Cell,
+    path: Path,
+    elapsed: float,
+    exc: BaseException,
+    extra: Mapping[str, Any] | None = None,
+) -> CellOutcome:
+    """A failed cell: the traceback of ``exc`` in ``error.txt``, a failed ``result.json``."""
+    message = str(exc) if isinstance(exc, CellTimeout) else f"{type(exc).__name__}: {exc}"
+    write_text(path / "error.txt", "".join(traceback.format_exception(exc)))
+    record = {**result_record(cell, "failed", elapsed, {}, message), **(extra or {})}
+    write_json(path / "result.json", record)
+    return CellOutcome(cell.run_id, "failed", elapsed, message)
+
+
+def finished_outcome(cell: Cell, path: Path) -> CellOutcome | None:
+    """The outcome of a cell that already ended in ``path`` (ok with ``DONE``, or failed), as
+    its ``result.json`` records it; ``None`` while it runs or when a file cannot be read."""
+    result = read_object(path / "result.json")
+    if result is None or read_object(path / "cell.json") is None:
+        return None
+    elapsed = float(result.get("elapsed_s") or 0.0)
+    if result.get("status") == "ok" and cell_state(cell, path) == "complete":
+        return CellOutcome(cell.run_id, "ok", elapsed, "")
+    if result.get("status") == "failed":
+        return CellOutcome(cell.run_id, "failed", elapsed, str(result.get("error", "")))
+    return None
 
 
 def timeout_message(timeout: float) -> str:
@@ -151,8 +190,9 @@ def timeout_message(timeout: float) -> str:
 
 
 @contextlib.contextmanager
-def _alarm(timeout: float | None) -> Iterator[None]:
-    """Raise :class:`CellTimeout` in the cell after ``timeout`` seconds (where signals allow).
+def alarm(timeout: float | None, message: str | None = None) -> Iterator[None]:
+    """Raise :class:`CellTimeout` (``message``, default :func:`timeout_message`) in the cell
+    after ``timeout`` seconds (where signals allow).
 
     An alarm stops a cell that runs Python code; one stuck inside a C call returns to
     Python too late, and the driver's own deadline (a little later) kills its worker.
@@ -167,8 +207,10 @@ def _alarm(timeout: float | None) -> Iterator[None]:
         return
     assert timeout is not None  # narrowed above
 
+    text = message or timeout_message(timeout)
+
     def fire(signum: int, frame: object) -> None:
-        raise CellTimeout(timeout_message(timeout))
+        raise CellTimeout(text)
 
     previous = signal.signal(signal.SIGALRM, fire)
     signal.setitimer(signal.ITIMER_REAL, timeout)

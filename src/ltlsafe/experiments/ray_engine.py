@@ -1,4 +1,5 @@
-"""The Ray engine: sweep cells as Ray tasks, on a cluster or a local Ray instance.
+"""The Ray engine: sweep cells (or training chains, one Ray task each) as Ray tasks, on a
+cluster or a local Ray instance.
 
 The address follows Ray's conventions (``--address``, else ``RAY_ADDRESS``, else a new
 local instance). ``ray.init`` retries an unreachable address for minutes, so the address
@@ -16,10 +17,16 @@ from pathlib import Path
 from typing import Any
 
 from ltlsafe.errors import ConfigError
-from ltlsafe.experiments.grid import Cell
+from ltlsafe.experiments.chain import (
+    Task,
+    chain_timeout_message,
+    execute_task,
+    member_dirs,
+    unfinished,
+)
 from ltlsafe.experiments.pool import MAX_ATTEMPTS, deadline_grace, init_worker
 from ltlsafe.experiments.progress import SweepProgress
-from ltlsafe.experiments.protocol import CellOutcome, execute_cell, record_failure, timeout_message
+from ltlsafe.experiments.protocol import CellOutcome, record_failure, timeout_message
 
 #: Seconds to wait for a TCP connection to the cluster's address.
 CONNECT_TIMEOUT_S = 5.0
@@ -29,10 +36,14 @@ DEFAULT_PORTS = {"": 6379, "ray://": 10001}
 
 
 def _ray_execute(
-    cell_fn: str, cell_data: Mapping[str, Any], run_dir: str, timeout: float | None = None
-) -> CellOutcome:
+    cell_fn: str,
+    cells_data: Sequence[Mapping[str, Any]],
+    run_dirs: Sequence[str],
+    timeout: float | None = None,
+) -> list[CellOutcome]:
     init_worker(ignore_sigint=False)
-    return execute_cell(cell_fn, cell_data, run_dir, timeout)
+    # A retry by Ray (its worker died) skips the chain members the first attempt completed.
+    return execute_task(cell_fn, cells_data, run_dirs, timeout)
 
 
 def check_reachable(address: str) -> None:
@@ -65,7 +76,7 @@ def check_reachable(address: str) -> None:
 
 
 def run_ray(
-    todo: Sequence[Cell],
+    todo: Sequence[Task],
     runs: Path,
     cell_fn: str,
     workers: int | None,
@@ -73,7 +84,7 @@ def run_ray(
     progress: SweepProgress,
     timeout: float | None = None,
 ) -> dict[str, CellOutcome]:
-    """Run ``todo`` as Ray tasks; the outcomes by run id."""
+    """Run the tasks ``todo`` (cells or chains) as Ray tasks; the outcomes by run id."""
     try:
         import ray
     except ImportError as exc:  # pragma: no cover - ray is in the default extras
@@ -108,7 +119,7 @@ def run_ray(
 
 def _run_tasks(
     ray: Any,
-    todo: Sequence[Cell],
+    todo: Sequence[Task],
     runs: Path,
     cell_fn: str,
     workers: int | None,
@@ -117,41 +128,56 @@ def _run_tasks(
     results: dict[str, CellOutcome],
 ) -> None:
     remote = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1)(_ray_execute)
-    refs: dict[Any, Cell] = {}
+    refs: dict[Any, Task] = {}
     started: dict[Any, float] = {}
     timed_out: set[Any] = set()
-    limit = None if timeout is None else timeout + deadline_grace(timeout)
     try:
         pending = collections.deque(todo)
         parallel = workers or int(ray.available_resources().get("CPU", 1)) or 1
         while pending or refs:
             while pending and len(refs) < parallel:
-                cell = pending.popleft()
-                ref = remote.remote(cell_fn, cell.to_dict(), str(runs / cell.run_id), timeout)
-                refs[ref] = cell
+                task = pending.popleft()
+                cells = [cell.to_dict() for cell in task.cells]
+                ref = remote.remote(cell_fn, cells, member_dirs(task, runs), timeout)
+                refs[ref] = task
                 started[ref] = time.monotonic()
-                progress.start(cell.run_id)
+                progress.start_task(task, runs)
             ready, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
+            progress.poll()
             progress.refresh()
-            if limit is not None:  # the alarm inside the task did not stop it: cancel it
-                for ref in refs:
-                    if ref not in timed_out and time.monotonic() - started[ref] > limit:
-                        timed_out.add(ref)
-                        ray.cancel(ref, force=True)
+            for ref, task in refs.items():  # the alarm inside the task did not stop it
+                limit = task.timeout(timeout)
+                if limit is None or ref in timed_out:
+                    continue
+                if time.monotonic() - started[ref] > limit + deadline_grace(limit):
+                    timed_out.add(ref)
+                    ray.cancel(ref, force=True)
             for ref in ready:
-                cell = refs.pop(ref)
+                task = refs.pop(ref)
                 try:
-                    outcome = ray.get(ref)
+                    outcomes = ray.get(ref)
                 except Exception as exc:  # the worker died or Ray failed the task
-                    why = (
-                        timeout_message(timeout)
-                        if ref in timed_out and timeout is not None
-                        else f"Ray task failed: {exc}"
-                    )
-                    outcome = record_failure(cell, runs / cell.run_id, why)
-                results[cell.run_id] = outcome
-                progress.finish(outcome)
+                    outcomes = _failed_task(task, runs, timeout, ref in timed_out, exc)
+                for outcome in outcomes:
+                    results[outcome.run_id] = outcome
+                    progress.finish(outcome)
     except BaseException:
         for ref in refs:
             ray.cancel(ref, force=True)
         raise
+
+
+def _failed_task(
+    task: Task, runs: Path, timeout: float | None, timed_out: bool, exc: Exception
+) -> list[CellOutcome]:
+    """The outcomes of a task Ray gave up on: its members that ended, the others failed."""
+    ended, again = unfinished(task, runs)
+    if timed_out and timeout is not None:
+        why = (
+            chain_timeout_message(timeout, len(task.cells))
+            if task.chained
+            else timeout_message(timeout)
+        )
+    else:
+        why = f"Ray task failed: {exc}"
+    return ended + [record_failure(cell, runs / cell.run_id, why) for cell in again]

@@ -92,6 +92,7 @@ def reproduce(
     display: bool | str = True,
     media: bool = True,
     cell_timeout: float | None = None,
+    chain: bool = True,
 ) -> ReproduceResult:
     """Sweep the experiment's grid and build its report.
 
@@ -100,7 +101,7 @@ def reproduce(
         out: Output directory; default ``runs/<experiment>`` (``-quick`` appended).
         quick: Use the sweep file's ``quick`` budget.
         config: Another sweep YAML instead of the shipped one.
-        engine, workers, address, resume, cell_fn, display, cell_timeout: As
+        engine, workers, address, resume, cell_fn, display, cell_timeout, chain: As
             :func:`run_sweep`.
         media: Render the environment picture and the episode GIF.
     """
@@ -120,6 +121,7 @@ def reproduce(
         cell_fn=cell_fn,
         display=display,
         cell_timeout=cell_timeout,
+        chain=chain,
     )
     sweep_s = time.perf_counter() - started
     timing = {
@@ -129,6 +131,7 @@ def reproduce(
         "workers": workers or os.cpu_count(),
         "cells": len(spec.cells),
         "cells_run": summary.count("ok") + summary.count("failed"),
+        "chain": chain and spec.chain and cell_fn == DEFAULT_CELL_FN,
         "sweep_s": sweep_s,
     }
     write_json(out_dir / "timing.json", timing)  # the report quotes the sweep's wall time

@@ -10,6 +10,10 @@ Layout of a sweep directory::
     OUT/runs/<run-id>/error.txt   traceback of a failed cell (no DONE: a resume retries it)
     OUT/results.csv           one row per run (written when the sweep ends)
 
+Cells that differ only in ``total_timesteps`` run as one *training chain* (one task, one
+worker, one training to the largest budget; :mod:`~ltlsafe.experiments.chain`), unless
+the sweep file says ``chain: false`` or ``--no-chain`` is given.
+
 The cell function is pluggable: a ``"module:function"`` string (so it pickles to spawned
 workers and Ray tasks) taking ``(cell: Cell, run_dir: Path)`` and returning a JSON-ready
 mapping of metrics. :func:`~ltlsafe.experiments.protocol.execute_cell` wraps it with the
@@ -36,6 +40,7 @@ from pathlib import Path
 
 from ltlsafe.atomic import write_json
 from ltlsafe.errors import ConfigError, OutputError, output_error
+from ltlsafe.experiments.chain import CHAIN_CELL_FN, plan_tasks
 from ltlsafe.experiments.grid import Cell, SweepSpec
 from ltlsafe.experiments.lock import SweepLock
 from ltlsafe.experiments.pool import MAX_ATTEMPTS, run_local
@@ -51,7 +56,7 @@ from ltlsafe.experiments.protocol import (
 )
 from ltlsafe.experiments.ray_engine import run_ray
 
-DEFAULT_CELL_FN = "ltlsafe.experiments.cell:run_cell"
+DEFAULT_CELL_FN = CHAIN_CELL_FN  # the real cell: train → evaluate → verify
 ENGINES = ("local", "ray")
 
 
@@ -86,6 +91,7 @@ def run_sweep(
     display: bool | str = True,
     write_results: bool = True,
     cell_timeout: float | None = None,
+    chain: bool = True,
 ) -> SweepSummary:
     """Run every cell of ``spec`` into ``out_dir``.
 
@@ -102,7 +108,11 @@ def run_sweep(
             otherwise; ``"lines"``: always one line per cell; ``False``: silent.
         write_results: Write ``results.csv`` at the end.
         cell_timeout: Seconds a cell may run; a cell that runs longer is stopped and
-            recorded as failed (a resume retries it). ``None``: no limit.
+            recorded as failed (a resume retries it). ``None``: no limit. A training chain
+            of k cells may run k times as long.
+        chain: Let the cells still to run that differ only in ``total_timesteps`` share one
+            training (:mod:`ltlsafe.experiments.chain`), unless the sweep file says
+            ``chain: false``; only with the real cell function (:data:`DEFAULT_CELL_FN`).
 
     Returns:
         The outcomes, in grid order.
@@ -141,6 +151,7 @@ def run_sweep(
                 display,
                 write_results,
                 cell_timeout,
+                chain and spec.chain and cell_fn == DEFAULT_CELL_FN,
             )
         except OutputError as exc:
             raise OutputError(
@@ -163,6 +174,7 @@ def _run_locked(
     display: bool | str,
     write_results: bool,
     cell_timeout: float | None,
+    chain: bool,
 ) -> dict[str, CellOutcome]:
     """The sweep itself, with the directory's lock held."""
     runs = out / "runs"
@@ -190,16 +202,24 @@ def _run_locked(
             todo.append(cell)
     write_json(out / "sweep.json", spec.to_dict())
 
-    progress = SweepProgress(
-        len(spec.cells), skipped=len(outcomes), enabled=bool(display), live=display is True
-    )
+    # Chains are formed among the cells still to run: a resume trains to the largest budget
+    # still needed.
+    tasks = plan_tasks(todo, chain=chain)
     n_workers = workers or os.cpu_count() or 1
+    progress = SweepProgress(
+        len(spec.cells),
+        skipped=len(outcomes),
+        enabled=bool(display),
+        live=display is True,
+        workers=n_workers if engine == "local" else workers,
+    )
+    progress.plan(tasks)
     try:
         with progress:
             if engine == "local":
-                results = run_local(todo, runs, cell_fn, n_workers, progress, cell_timeout)
+                results = run_local(tasks, runs, cell_fn, n_workers, progress, cell_timeout)
             else:
-                results = run_ray(todo, runs, cell_fn, workers, address, progress, cell_timeout)
+                results = run_ray(tasks, runs, cell_fn, workers, address, progress, cell_timeout)
     except BaseException:
         if write_results:
             # The table of what finished, if the disk lets us; the first error is the news.
