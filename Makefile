@@ -2,7 +2,8 @@
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-EXTRAS ?= dev,ray
+# envs: MiniGrid and highway-env, so the bring-your-own-environment tests run (CI too).
+EXTRAS ?= dev,ray,envs
 
 .PHONY: setup test test-fast lint reproduce clean
 

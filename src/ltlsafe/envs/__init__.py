@@ -4,7 +4,8 @@
 (each with a ``vector_entry_point``, so ``gymnasium.make_vec`` uses the batched core).
 The batched cores are importable from here: ``from ltlsafe.envs import ServingRobotsCore``.
 Each environment's :class:`~ltlsafe.envs.profile.EnvProfile` (what the generic layers read)
-is registered here too: ``get_profile("serving")``.
+is registered here too: ``get_profile("serving")``; any other Gymnasium environment gets a
+profile on first use (``get_profile("gym:MiniGrid-LavaGapS7-v0")``, :mod:`ltlsafe.envs.generic`).
 """
 
 from __future__ import annotations
@@ -13,8 +14,15 @@ from typing import Any
 
 import gymnasium
 
+from ltlsafe.envs.generic.profile import gym_profile
 from ltlsafe.envs.nuclear.profile import NUCLEAR
-from ltlsafe.envs.profile import EnvProfile, get_profile, profile_names, register_profile
+from ltlsafe.envs.profile import (
+    EnvProfile,
+    get_profile,
+    profile_names,
+    register_profile,
+    register_resolver,
+)
 from ltlsafe.envs.serving.profile import SERVING
 
 SERVING_ID = SERVING.gym_id
@@ -40,6 +48,8 @@ def _register() -> None:
 _register()
 register_profile(SERVING)
 register_profile(NUCLEAR)
+# Any other Gymnasium environment (``env: gym:ID``): its profile is built on first use.
+register_resolver(gym_profile)
 
 _LAZY = {
     "ServingRobotsCore": "ltlsafe.envs.serving.core",

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import difflib
 import importlib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from string import Template
 from typing import Any
@@ -117,6 +117,7 @@ class EnvProfile:
     default_horizon: int = 200
     abstractions: Mapping[str, str] = field(default_factory=dict)
     step_bounds: str | None = None
+    config_options: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name, (kind, _) in self.mc_events.items():
@@ -139,6 +140,23 @@ class EnvProfile:
             return cls(int(num_envs), **dict(options or {}))
         except TypeError as exc:  # an unknown keyword reaches the constructor
             raise ConfigError(f"env_options: {exc}") from exc
+
+    def core_options(self, config: Mapping[str, Any]) -> dict[str, Any]:
+        """The core's options in a training config (mapping): ``env_options`` and the
+        :attr:`config_options` fields it sets."""
+        out = dict(config.get("env_options") or {})
+        for name in self.config_options:
+            if name in config:
+                out[name] = config[name]
+        return out
+
+    def make_env(
+        self, options: Mapping[str, Any] | None = None, render_mode: str | None = None
+    ) -> Any:
+        """One Gymnasium environment under the given options (pictures, an episode GIF)."""
+        import gymnasium
+
+        return gymnasium.make(self.gym_id, render_mode=render_mode, **dict(options or {}))
 
     def make_model(self, options: Mapping[str, Any] | None = None) -> Any:
         """The exact transition model under the given options.
@@ -191,6 +209,15 @@ def _load(target: str) -> Any:
 
 
 _PROFILES: dict[str, EnvProfile] = {}
+#: Functions ``env -> EnvProfile | None`` asked, in order, about a name no profile has.
+_RESOLVERS: list[Callable[[str], EnvProfile | None]] = []
+
+
+def register_resolver(resolver: Callable[[str], EnvProfile | None]) -> None:
+    """Let ``resolver`` build the profile of a name no profile is registered under (the
+    generic Gymnasium profile, ``gym:ID``); what it returns is registered."""
+    if resolver not in _RESOLVERS:
+        _RESOLVERS.append(resolver)
 
 
 def register_profile(profile: EnvProfile) -> EnvProfile:
@@ -206,8 +233,19 @@ def profile_names() -> tuple[str, ...]:
 
 
 def find_profile(env: str) -> EnvProfile | None:
-    """The profile registered under a config name or Gymnasium id, or ``None``."""
-    return _PROFILES.get(str(env))
+    """The profile registered under a config name or Gymnasium id, or ``None``.
+
+    A name no profile has is offered to the resolvers (:func:`register_resolver`).
+    """
+    found = _PROFILES.get(str(env))
+    if found is None:
+        for resolver in _RESOLVERS:
+            made = resolver(str(env))
+            if made is not None:
+                _PROFILES[str(env)] = made
+                _PROFILES.setdefault(made.gym_id, made)
+                return made
+    return found
 
 
 def get_profile(env: str) -> EnvProfile:
@@ -221,5 +259,8 @@ def get_profile(env: str) -> EnvProfile:
         names = profile_names()
         close = difflib.get_close_matches(str(env), list(_PROFILES), n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise ConfigError(f"env: unknown environment {env!r}{hint}; allowed: {', '.join(names)}")
+        raise ConfigError(
+            f"env: unknown environment {env!r}{hint}; allowed: {', '.join(names)}, or "
+            "gym:<Gymnasium id> (any registered Gymnasium environment)"
+        )
     return profile

@@ -78,8 +78,8 @@ def _save(fig: Any, path: Path) -> Path:
 
 
 def safety_quantity(experiment: str) -> str:
-    """The per-episode safety count: ``violations`` (nuclear) or ``collisions``."""
-    return "violations" if experiment == "nuclear" else "collisions"
+    """The per-episode safety count: ``collisions`` (serving) or ``violations`` (the others)."""
+    return "collisions" if experiment == "serving" else "violations"
 
 
 def _mode_colour(mode: str) -> str:
@@ -466,14 +466,9 @@ def environment_media(
     if profile is None:
         return []
     figures: list[Figure] = []
-    env_id = profile.gym_id
-    options = dict(config.get("env_options") or {})
     try:
-        import gymnasium as gym
-
-        import ltlsafe.envs  # noqa: F401  (registers the ids)
-
-        env = gym.make(env_id, render_mode="rgb_array", **options)
+        # The environment as its runs saw it (a Gymnasium one: wrapped and flattened).
+        env = profile.make_env(profile.core_options(config), render_mode="rgb_array")
         obs, _ = env.reset(seed=0)
         first = np.asarray(env.render())
     except Exception:  # the environment cannot render here: leave the pictures out

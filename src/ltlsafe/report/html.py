@@ -23,6 +23,7 @@ from ltlsafe.atomic import write_json, write_text
 from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.report.claims import FULL_SEEDS, STATUSES, Claim, check_claims, claims_table
 from ltlsafe.report.figures import Figure, build_figures, safety_quantity
+from ltlsafe.report.generic import generic_figures, is_paper, mode_claims, outcome_table
 from ltlsafe.report.results import collect, damaged_files, write_results_csv
 from ltlsafe.report.select import SelectionRule, candidates, select_best
 from ltlsafe.report.tables import Table, build_tables, fmt, runs_table, tables_markdown
@@ -102,11 +103,17 @@ def build_report(
     best["generated"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     write_json(root / "best.json", best)
 
-    tables = build_tables(df, experiment, _references(root)) if len(df) else []
+    paper = is_paper(experiment)  # the paper's tables and claims, else the generic ones
+    tables = (
+        (build_tables(df, experiment, _references(root)) if paper else [outcome_table(df)])
+        if len(df)
+        else []
+    )
     verification = verification_tables(root, best)
     write_text(root / "tables.md", tables_markdown([*tables, *verification[1]], df, experiment))
-    figures = build_figures(df, experiment, root, selection, best, media=media) if len(df) else []
-    claims = check_claims(df, experiment) if len(df) else []
+    draw = build_figures if paper else generic_figures
+    figures = draw(df, experiment, root, selection, best, media=media) if len(df) else []
+    claims = (check_claims(df, experiment) if paper else mode_claims(df)) if len(df) else []
     write_json(root / "claims.json", claims_table(claims))
     page = render_html(
         experiment, meta, df, tables, figures, claims, best, root, verification=verification
@@ -123,11 +130,12 @@ def build_report(
     return files
 
 
-def _claims_html(claims: list[Claim]) -> list[str]:
+def _claims_html(claims: list[Claim], paper: bool = True) -> list[str]:
     """The claims section: the rule, one row per claim, the counts."""
     esc = html.escape
+    title = "The paper's claims against our data" if paper else "Claims: does a mode violate less?"
     parts = [
-        "<h2 id='claims'>The paper's claims against our data</h2>",
+        f"<h2 id='claims'>{title}</h2>",
         "<p>Each status is a one-sided test on this sweep's per-seed results, α = 0.05 "
         "(see the tables below): “reproduced” = significant as claimed, “contradicted” = "
         "significant against, “inconclusive” = neither. Two modes are compared by a "
@@ -190,14 +198,22 @@ def render_html(
         )
         + (f"; sweep wall time {timing}" if timing else "")
         + ".</p>",
-        f"<p>Reproduce: <code>ltlsafe reproduce {esc(experiment)}{' --quick' if meta.get('quick') else ''}"
-        f" --out DIR</code> (the sweep file is <code>configs/{esc(experiment)}.yaml</code>); rebuild this "
+        (
+            f"<p>Reproduce: <code>ltlsafe reproduce {esc(experiment)}{' --quick' if meta.get('quick') else ''}"
+            if is_paper(experiment)
+            else f"<p>Reproduce: <code>ltlsafe sweep SWEEP.yaml{' --quick' if meta.get('quick') else ''}"
+        )
+        + f" --out DIR</code> (the sweep file is <code>configs/{esc(experiment)}.yaml</code>); rebuild this "
         f"page from the runs with <code>ltlsafe report DIR</code>. Per-run numbers: "
         f"<code>results.csv</code>; tables: <code>tables.md</code>; the pick: <code>best.json</code>.</p>",
     ]
-    parts += _claims_html(claims)
+    parts += _claims_html(claims, is_paper(experiment))
 
-    parts.append("<h2 id='tables'>Tables (the paper's Tables 1–4 layout)</h2>")
+    parts.append(
+        "<h2 id='tables'>Tables (the paper's Tables 1–4 layout)</h2>"
+        if is_paper(experiment)
+        else "<h2 id='tables'>Tables</h2>"
+    )
     parts += [t.html() for t in tables]
     parts += _verification_html(*verification)
 

@@ -94,10 +94,20 @@ class Shield:
         self.monitor = monitor
         self.tables = offset_tables(self.nvec.tolist())
 
-    def _violations(self, candidates: np.ndarray) -> np.ndarray:
-        """``(N, K)`` violations the candidates ``(N, K, m)`` would count at the next step."""
-        labels = self.predict_labels(candidates)
-        return self.monitor.peek(labels)
+    def _violations(self, candidates: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """``(N, K)`` violations the candidates ``(N, K, m)`` would count at the next step.
+
+        With ``rows`` and a predictor that takes them (``predict_rows``: each candidate
+        costs it a simulated step), only those copies are predicted; the others count as
+        unsafe, which the caller ignores (they are not pending).
+        """
+        if rows is None or not getattr(self.predict_labels, "predict_rows", False):
+            return self.monitor.peek(self.predict_labels(candidates))
+        out = np.ones(candidates.shape[:2], dtype=np.int64)
+        if rows.size:
+            labels = self.predict_labels(candidates[rows], rows=rows)  # type: ignore[call-arg]
+            out[rows] = self.monitor.peek(labels, state=self.monitor.state[rows])
+        return out
 
     def filter(
         self,
@@ -131,7 +141,7 @@ class Shield:
         pending = unsafe.copy()
         for table in self.tables[1:]:
             cand = (a[:, None, :] + table[None, :, :]) % self.nvec  # (N, K, m)
-            safe = self._violations(cand) == 0  # (N, K)
+            safe = self._violations(cand, np.flatnonzero(pending)) == 0  # (N, K)
             found = pending & safe.any(axis=1)
             if found.any():
                 if logp is None:

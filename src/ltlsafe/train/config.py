@@ -43,6 +43,24 @@ class TrainConfig:
     env_options: dict[str, Any] = field(default_factory=dict)
     """Options of the environment's core (e.g. ``max_steps``); validated by the environment."""
 
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Gymnasium environments (``env: gym:ID``): keyword arguments of ``gymnasium.make`` (e.g. ``max_episode_steps``, ``render_mode``)."""
+
+    wrappers: list[Any] = field(default_factory=list)
+    """Gymnasium environments: wrappers applied in order, each ``module:Class`` or ``{module:Class: {kwargs}}`` (MiniGrid: ``minigrid.wrappers:ImgObsWrapper``)."""
+
+    labelling: str = ""
+    """Gymnasium environments: ``module:function`` called as ``(obs, action, info)`` (and ``env=`` the unwrapped env when it takes one) → ``{label: bool | number}``; empty = ``info["labels"]``, else info's Boolean and numeric entries."""
+
+    abstraction: str = ""
+    """Default state abstraction of ``ltlsafe verify`` for this run: a form (``exact``, ``labels``, ``grid:…``) or ``module:function`` (trajectory table → one integer key per step); empty = ``exact``."""
+
+    vec_env: str = "dummy"
+    """Gymnasium environments: SB3's ``dummy`` (DummyVecEnv, one process) or ``subproc`` (SubprocVecEnv, a process per copy)."""
+
+    shield_simulate: bool = False
+    """Gymnasium environments in mode ``shield`` without ``predict_labels``: predict a candidate action's labels by stepping a copy (the env's clone/restore, else copy.deepcopy); only right for deterministic environments."""
+
     spec: str = ""
     """LTL safety spec over the environment's labels; empty = the environment's default (the paper's ``G !collision`` / ``G !exceed``)."""
 
@@ -154,8 +172,15 @@ class TrainConfig:
 
     @classmethod
     def load(cls, path: str | Path, overrides: Iterable[str] = ()) -> TrainConfig:
-        """Load a YAML/JSON config file and apply ``key=value`` overrides."""
-        return cls.from_dict(apply_overrides(read_config_file(path), overrides))
+        """Load a YAML/JSON config file and apply ``key=value`` overrides.
+
+        A sweep file (it has ``base`` and ``grid``) gives its ``base`` block: one run of the
+        experiment (``ltlsafe train --config configs/minigrid_lavagap.yaml``).
+        """
+        data = read_config_file(path)
+        if isinstance(data.get("base"), dict) and "grid" in data:
+            data = data["base"]
+        return cls.from_dict(apply_overrides(data, overrides))
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready copy (the inverse of :meth:`from_dict`)."""
@@ -198,15 +223,22 @@ class TrainConfig:
         return self.profile.shaping if self.shaping is None else self.shaping
 
     @property
+    def core_options(self) -> dict[str, Any]:
+        """The options the environment's core is built with (``env_options``, and the
+        Gymnasium fields for a ``gym:`` environment)."""
+        return self.profile.core_options(self.to_dict())
+
+    @property
     def horizon(self) -> int:
-        """The environment's step limit under ``env_options``."""
-        return self.profile.horizon(self.env_options)
+        """The environment's step limit under its options."""
+        return self.profile.horizon(self.core_options)
 
     # --- validation ---------------------------------------------------------------------
 
     def validate(self) -> None:
         """Check every field's range; raises :class:`ConfigError` naming the field."""
-        get_profile(self.env)  # an unknown environment names the known ones
+        profile = get_profile(self.env)  # an unknown environment names the known ones
+        self._validate_gym_fields(profile)
         if self.mode not in MODES:
             close = difflib.get_close_matches(self.mode, MODES, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
@@ -260,6 +292,43 @@ class TrainConfig:
                 f"{policy!r}"
             )
 
+    def _validate_gym_fields(self, profile: EnvProfile) -> None:
+        """The Gymnasium fields: only for a ``gym:`` environment, each of the right form."""
+        from ltlsafe.envs.generic.hooks import wrapper_specs
+
+        given = {
+            "env_kwargs": bool(self.env_kwargs),
+            "wrappers": bool(self.wrappers),
+            "labelling": bool(self.labelling.strip()),
+            "vec_env": self.vec_env != "dummy",
+            "shield_simulate": self.shield_simulate,
+        }
+        for name, used in given.items():
+            if used and name not in profile.config_options:
+                raise ConfigError(
+                    f"{name}: only a Gymnasium environment (env: gym:<id>) takes {name}; "
+                    f"{self.env!r} takes env_options"
+                )
+        if self.vec_env not in ("dummy", "subproc"):
+            raise ConfigError(f"vec_env: unknown value {self.vec_env!r}; allowed: dummy, subproc")
+        if not isinstance(self.env_kwargs, dict):
+            raise ConfigError("env_kwargs: must be a mapping of gymnasium.make arguments")
+        wrapper_specs("wrappers", self.wrappers)
+        for name in ("labelling", "abstraction"):
+            value = getattr(self, name).strip()
+            if name == "labelling" and value and ":" not in value:
+                raise ConfigError(f"{name}: expected module:function, got {value!r}")
+        if profile.config_options and self.env_options:
+            raise ConfigError(
+                "env_options: a Gymnasium environment takes no env_options; its "
+                "gymnasium.make arguments go in env_kwargs"
+            )
+        if not self.resolved_spec:
+            raise ConfigError(
+                f"spec: environment {self.env!r} has no default spec; give one over its labels "
+                "(e.g. spec: 'G !lava')"
+            )
+
     def check_environment(self) -> tuple[str, ...]:
         """Build the environment once and compile the spec; returns the environment's labels.
 
@@ -270,7 +339,16 @@ class TrainConfig:
         from ltlsafe.safety.constraint import compile_spec
 
         core = make_core(self, num_envs=1)
-        labels = tuple(core.label_names)
+        try:
+            labels = tuple(core.label_names)
+            source = getattr(core, "label_source", None)
+            if self.mode == "shield" and getattr(core, "predict_labels", None) is None:
+                message = getattr(core, "no_predictor_message", None)
+                if message:
+                    raise ConfigError(message)
+        finally:
+            if callable(getattr(core, "close", None)):
+                core.close()
         spec = self.resolved_spec
         try:
             monitor = compile_spec(spec)
@@ -278,9 +356,10 @@ class TrainConfig:
             raise ConfigError(f"spec: {exc}") from exc
         missing = [a for a in monitor.atoms if a not in labels]
         if missing:
+            by = source or f"environment {self.env!r}"
             raise ConfigError(
-                f"spec: {spec!r} reads {', '.join(map(repr, missing))}, which environment "
-                f"{self.env!r} does not label; labels available: {', '.join(labels)}"
+                f"spec: {spec!r} reads {', '.join(map(repr, missing))}, which {by} does not "
+                f"label; labels available: {', '.join(labels) or 'none'}"
             )
         return labels
 
@@ -288,7 +367,7 @@ class TrainConfig:
 def make_core(config: TrainConfig, num_envs: int | None = None) -> Any:
     """Instantiate the batched core of ``config.env`` with its options."""
     n = config.n_envs if num_envs is None else num_envs
-    return config.profile.make_core(n, config.env_options)
+    return config.profile.make_core(n, config.core_options)
 
 
 def read_config_file(path: str | Path, what: str = "config") -> dict[str, Any]:
@@ -417,7 +496,7 @@ def _coerce(name: str, value: Any, type_text: str) -> Any:
         if base.startswith("list"):
             if not isinstance(value, (list, tuple)):
                 raise ValueError(value)
-            return [int(v) for v in value]
+            return [int(v) for v in value] if base == "list[int]" else list(value)
         if base.startswith("dict"):
             if not isinstance(value, Mapping):
                 raise ValueError(value)

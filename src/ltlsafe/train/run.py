@@ -34,8 +34,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ltlsafe import __version__, atomic
 from ltlsafe.errors import ConfigError
 from ltlsafe.rundir import RunDir, progress_csv
@@ -135,6 +133,7 @@ def build_layer(config: TrainConfig, core: Any) -> Any:
     from ltlsafe.safety.constraint import compile_spec
     from ltlsafe.safety.lagrangian import LagrangeMultiplier
     from ltlsafe.safety.layer import ConstraintLayer
+    from ltlsafe.train.vec_env import sub_action_counts
 
     lagrangian = None
     if config.mode == "lagrangian":
@@ -147,7 +146,7 @@ def build_layer(config: TrainConfig, core: Any) -> Any:
         mode=config.mode,
         penalty_coef=config.resolved_penalty_coef,
         lagrangian=lagrangian,
-        nvec=np.asarray(core.single_action_space.nvec).reshape(-1),
+        nvec=sub_action_counts(core.single_action_space),
         predict_labels=getattr(core, "predict_labels", None),
         product_obs=config.product_obs,
         label_names=tuple(core.label_names),

@@ -26,6 +26,13 @@ from ltlsafe.train.hooks import action_probabilities
 from ltlsafe.train.shaping import PotentialShaping
 
 
+def sub_action_counts(space: spaces.Space[Any]) -> np.ndarray:
+    """``nvec`` of a ``MultiDiscrete`` action space, ``[n]`` of a ``Discrete(n)``."""
+    if isinstance(space, spaces.Discrete):
+        return np.asarray([int(space.n)], dtype=np.int64)
+    return np.asarray(space.nvec, dtype=np.int64).reshape(-1)  # type: ignore[attr-defined]
+
+
 class ConstrainedVecEnv(VecEnv):
     """An SB3 ``VecEnv`` over a batched ltlsafe core with an LTL constraint layer.
 
@@ -49,7 +56,10 @@ class ConstrainedVecEnv(VecEnv):
         self.layer = layer
         self.shaping = shaping
         n = int(core.num_envs)
-        self.nvec = np.asarray(core.single_action_space.nvec, dtype=np.int64).reshape(-1)
+        self.nvec = sub_action_counts(core.single_action_space)
+        # A Discrete core is shown to SB3 as Discrete (a Categorical policy); the layer and
+        # the trajectories see its actions as one sub-action, shape (N, 1).
+        discrete = isinstance(core.single_action_space, spaces.Discrete)
         self._base_seed = seed
         #: The SB3 policy whose probabilities break shield ties (see :meth:`set_policy`).
         self.policy: Any = None
@@ -62,7 +72,10 @@ class ConstrainedVecEnv(VecEnv):
         #: Episodes finished since the last :meth:`drain_episodes` (SB3 ``episode`` dicts).
         self.finished: list[dict[str, float]] = []
         obs_space = layer.observation_space(core.single_observation_space)
-        super().__init__(n, obs_space, spaces.MultiDiscrete(self.nvec))
+        action_space = (
+            spaces.Discrete(int(self.nvec[0])) if discrete else spaces.MultiDiscrete(self.nvec)
+        )
+        super().__init__(n, obs_space, action_space)
 
     @property
     def lagrangian(self) -> Any:
@@ -152,7 +165,10 @@ class ConstrainedVecEnv(VecEnv):
             }
 
     def close(self) -> None:
-        """Nothing to release (the core is plain numpy)."""
+        """Release the core's resources (the generic core's processes; built-ins: none)."""
+        close = getattr(self.core, "close", None)
+        if callable(close):
+            close()
 
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
         """Attributes of the copies: the core's attribute, repeated (``render_mode`` is None)."""

@@ -49,7 +49,7 @@ KeyFunction = Callable[[pd.DataFrame], np.ndarray]
 
 ABSTRACTION_FORMS = (
     "exact, round:D, grid:CELL[@DIMS], labels[:A,B,...] (round/grid take :obs), "
-    "and A+B+... of these"
+    "A+B+... of these, or module:function (the table -> one integer key per row)"
 )
 
 
@@ -393,7 +393,13 @@ class Abstraction:
         """
         if self.kind == "function":
             assert self.function is not None
-            raw = np.asarray(self.function(df))
+            try:
+                raw = np.asarray(self.function(df))
+            except (KeyError, ValueError, TypeError, AttributeError, IndexError) as exc:
+                raise ConfigError(
+                    f"abstraction {self.name!r} failed on these trajectories: "
+                    f"{type(exc).__name__}: {exc}"
+                ) from None
             if raw.shape != (len(df),):
                 raise ConfigError(
                     f"abstraction {self.name!r} returned shape {raw.shape}; expected one key per "
@@ -491,4 +497,13 @@ def _parse_one(text: str, atoms: Sequence[str] | None) -> Abstraction:
             )
         dims = _parse_dims(text, dims_text) if dims_text else None
         return Abstraction(name=text, kind="grid", cell=cell, dims=dims, with_action=with_action)
+    if _TARGET.fullmatch(text):  # a user function, as a config names it
+        from ltlsafe.envs.generic.hooks import load_target
+
+        function = load_target("abstraction", text)
+        return Abstraction(name=text, kind="function", function=function)
     raise ConfigError(f"unknown abstraction {text!r}; allowed forms: {ABSTRACTION_FORMS}")
+
+
+#: ``module:function`` (a user abstraction named in a config or on the command line).
+_TARGET = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*")

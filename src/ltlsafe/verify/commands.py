@@ -29,11 +29,12 @@ def register(subparsers: Any) -> None:
     p.add_argument("run", metavar="RUN", help="run directory")
     p.add_argument(
         "--abstraction",
-        default="exact",
-        help="exact (default: each distinct (observation, action)), round:D, "
+        default=None,
+        help="exact (default, unless the run's config names one: each distinct "
+        "(observation, action)), round:D, "
         "grid:CELL[@DIMS], labels[:A,B], A+B (the parts' keys together); round/grid take a "
         ":obs suffix to drop the action; or a name the environment's profile declares "
-        "(its abstractions)",
+        "(its abstractions), or module:function (trajectory table -> one integer key per row)",
     )
     p.add_argument(
         "--backend",

@@ -31,6 +31,7 @@ from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.rundir import RunDir
 from ltlsafe.verify.backends import BACKENDS
 from ltlsafe.verify.export import PM_STATE_LIMIT, write_dtmc_files
+from ltlsafe.verify.properties_default import label_events, spec_label_atoms
 from ltlsafe.verify.smc import SmcOptions
 from ltlsafe.verify.summary import format_summary
 
@@ -184,12 +185,13 @@ class _RunFacts:
     profile: EnvProfile | None
     spec: str | None
     horizon: int
+    atoms: tuple[str, ...] = ()  # the spec's Boolean atoms, for a profile without properties
 
 
 def verify_run(
     run_dir: str | Path,
     *,
-    abstraction: str = "exact",
+    abstraction: str | None = None,
     backends: Sequence[str] = ("storm",),
     induced: bool = False,
     properties: Sequence[str] = (),
@@ -207,7 +209,7 @@ def verify_run(
     Args:
         run_dir: the run (``config.json``, ``eval/trajectories.parquet``, ``model.zip``).
         abstraction: state abstraction for the trajectory DTMC (see
-            :mod:`ltlsafe.verify.abstraction`).
+            :mod:`ltlsafe.verify.abstraction`); ``None`` = the run config's, else ``exact``.
         backends: ``storm``, ``prism``, ``builtin`` or ``all``.
         induced: also build and check the exact induced DTMC (environments with a model).
         properties: extra PRISM-syntax properties (named ``prop1``, ``prop2``, …).
@@ -231,6 +233,7 @@ def verify_run(
 
     t_start = time.perf_counter()
     facts = _read_run(RunDir(run_dir, policy))
+    abstraction = abstraction or str(facts.config.get("abstraction") or "exact")
     read_seconds = time.perf_counter() - t_start
     names = resolve_backends(backends)
     props, mc_keys = _properties(facts, properties)
@@ -292,7 +295,7 @@ def _monte_carlo(facts: _RunFacts, confidence: float) -> dict[str, Any]:
         horizon=facts.horizon,
         confidence=confidence,
         rewards=facts.profile.rewards if facts.profile else {},
-        events=facts.profile.mc_events if facts.profile else {},
+        events={**(facts.profile.mc_events if facts.profile else {}), **label_events(facts.atoms)},
     )
 
 
@@ -356,12 +359,11 @@ def _read_run(run: RunDir) -> _RunFacts:
     env = str(config.get("env") or metadata.get("env_id") or "")
     profile = find_profile(env)
     spec = metadata.get("spec") or config.get("spec") or (profile.default_spec if profile else "")
-    options = config.get("env_options") or {}
-    if profile is not None:
-        horizon = profile.horizon(options)
-    else:
-        horizon = int(options.get("max_steps", options.get("step_limit", 200)))
-    return _RunFacts(run, config, df, metadata, env, profile, str(spec) or None, horizon)
+    options = profile.core_options(config) if profile else config.get("env_options") or {}
+    fallback = int(options.get("max_steps", options.get("step_limit", 200)))
+    horizon = profile.horizon(options) if profile is not None else fallback
+    atoms = spec_label_atoms(profile, str(spec), df.dtypes)
+    return _RunFacts(run, config, df, metadata, env, profile, str(spec) or None, horizon, atoms)
 
 
 def resolve_backends(requested: Sequence[str]) -> list[str]:
@@ -390,7 +392,9 @@ def _properties(
     from ltlsafe.verify.properties import parse_property
     from ltlsafe.verify.properties_default import default_properties
 
-    named = default_properties(facts.profile, spec=facts.spec, horizon=facts.horizon)
+    named = default_properties(
+        facts.profile, spec=facts.spec, horizon=facts.horizon, atoms=facts.atoms
+    )
     props = {p.name: p.text for p in named}
     mc_keys = {p.name: p.mc for p in named}
     for i, text in enumerate(extra, start=1):
@@ -463,7 +467,7 @@ def _trajectory_chain(
         atoms=_atoms(facts),
         validate=False,
         rewards=profile.rewards if profile else None,
-        safety_labels=profile.safety_labels if profile else (),
+        safety_labels=(profile.safety_labels if profile else ()) or facts.atoms,
     )
     values, seconds, skipped = _check_all(built.dtmc, props, backends)
     return built, ChainReport(built.info, values, seconds), skipped

@@ -20,6 +20,7 @@ fraction of episodes that the monitor never declared violated.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from ltlsafe.envs.profile import EPISODE_END as END
 from ltlsafe.envs.profile import EnvProfile
@@ -49,6 +50,35 @@ def generic_properties(horizon: int = 200) -> list[NamedProperty]:
         NamedProperty("done", 'P=? [F "done"]', "done"),
         NamedProperty("done_within_k", f'P=? [F<={int(horizon)} "done"]', "done_within_k"),
     ]
+
+
+def label_properties(atoms: tuple[str, ...]) -> list[NamedProperty]:
+    """An environment without its own set (a Gymnasium one): ``P=? [F "a"]`` per Boolean
+    atom ``a`` of the spec (Monte Carlo: the fraction of episodes in which it ever held),
+    and ``P=? [G !"violated"]``, the chance the monitor never reports a violation (Monte
+    Carlo ``satisfied``), which the checkers answer whatever the spec's shape."""
+    props = [NamedProperty(f"ever_{a}", f'P=? [F "{a}"]', f"ever_{a}") for a in atoms]
+    return [*props, NamedProperty("no_violation", 'P=? [G !"violated"]', "satisfied")]
+
+
+def label_events(atoms: tuple[str, ...]) -> dict[str, tuple[str, str]]:
+    """The Monte Carlo events of :func:`label_properties`: ``ever_a`` ↔ column ``label:a``."""
+    return {f"ever_{a}": ("ever", f"label:{a}") for a in atoms}
+
+
+def spec_label_atoms(profile: EnvProfile | None, spec: str | None, columns: Any) -> tuple[str, ...]:
+    """The spec's Boolean atoms recorded in the trajectories (``columns``: their dtypes),
+    for an environment whose profile declares no property set; ``()`` otherwise."""
+    if (profile is not None and profile.properties) or not spec:
+        return ()
+    from ltlsafe.errors import LtlsafeError
+    from ltlsafe.logic import compile as compile_spec
+
+    try:
+        atoms = compile_spec(spec).atoms
+    except LtlsafeError:
+        return ()
+    return tuple(a for a in atoms if getattr(columns.get(f"label:{a}"), "kind", "") == "b")
 
 
 def spec_property(spec: str | None) -> NamedProperty | None:
@@ -84,7 +114,11 @@ def _strip_outer_parens(text: str) -> str:
 
 
 def default_properties(
-    profile: EnvProfile | None, *, spec: str | None = None, horizon: int = 200
+    profile: EnvProfile | None,
+    *,
+    spec: str | None = None,
+    horizon: int = 200,
+    atoms: tuple[str, ...] = (),
 ) -> list[NamedProperty]:
     """The default property set of an environment, plus the spec's property.
 
@@ -92,11 +126,13 @@ def default_properties(
         profile: the environment's profile; ``None`` gets :func:`generic_properties`.
         spec: the run's LTL spec (added as property ``spec`` when exportable).
         horizon: the ``k`` of ``P=? [F<=k "done"]`` (usually the step limit).
+        atoms: the spec's Boolean atoms, for the generic set's label properties
+            (:func:`spec_label_atoms`; ignored when the profile has its own set).
     """
     if horizon < 0:
         raise ConfigError(f"horizon must be >= 0, got {horizon}")
     if profile is None or not profile.properties:
-        props = generic_properties(horizon)
+        props = generic_properties(horizon) + (label_properties(atoms) if atoms else [])
     else:
         props = [NamedProperty(*p) for p in profile.default_properties(horizon)]
     extra = spec_property(spec)

@@ -1,0 +1,1 @@
+"""Hooks of the worked examples of docs/own_env.md (MiniGrid), importable as ``module:function``."""

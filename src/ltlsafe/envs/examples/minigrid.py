@@ -1,0 +1,50 @@
+"""The MiniGrid example's hooks: ``G !lava & F goal`` on ``MiniGrid-LavaGapS7-v0``.
+
+Config (``configs/minigrid_lavagap.yaml``)::
+
+    env: gym:MiniGrid-LavaGapS7-v0
+    wrappers: [minigrid.wrappers:ImgObsWrapper]     # the 7x7x3 view, flattened to 147 numbers
+    labelling: ltlsafe.envs.examples.minigrid:labels
+    abstraction: ltlsafe.envs.examples.minigrid:cell_and_direction
+    spec: "G !lava & F goal"
+
+MiniGrid's observation is the agent's egocentric view, in which its own cell is drawn empty,
+and its ``info`` is empty: "the agent stands on lava" is only in the environment's state,
+which is why :func:`labels` takes ``env`` (the unwrapped environment).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+
+def labels(obs: Any, action: Any, info: Any, env: Any) -> dict[str, Any]:
+    """The labels of the step just taken: what the agent stands on, and where it is.
+
+    ``lava`` and ``goal`` are Boolean atoms; ``agent_x``, ``agent_y``, ``agent_dir`` are
+    numeric signals, recorded as ``label:agent_x`` … for :func:`cell_and_direction`.
+    """
+    x, y = (int(v) for v in env.agent_pos)
+    cell = env.grid.get(x, y)
+    kind = cell.type if cell is not None else "empty"
+    return {
+        "lava": kind == "lava",
+        "goal": kind == "goal",
+        "agent_x": float(x),
+        "agent_y": float(y),
+        "agent_dir": float(env.agent_dir),
+    }
+
+
+def cell_and_direction(df: Any) -> np.ndarray:
+    """One DTMC state per (cell, direction) the step led to: the trajectory table → keys.
+
+    Labels are recorded after the step, so a row's state is where its step led (as for the
+    ``labels`` abstraction); the lava and goal cells are states of their own.
+    """
+    x = df["label:agent_x"].to_numpy().astype(np.int64)
+    y = df["label:agent_y"].to_numpy().astype(np.int64)
+    d = df["label:agent_dir"].to_numpy().astype(np.int64)
+    return (x * 64 + y) * 4 + d

@@ -1,0 +1,127 @@
+"""The profile of a Gymnasium environment the registry does not know, built on first use.
+
+A config's ``env: gym:MiniGrid-LavaGapS7-v0`` (or a bare Gymnasium id such as
+``highway-fast-v0`` that no profile claims) resolves to a :class:`GymProfile`, registered
+under that string: the generic layers read it like a built-in profile. It knows no more than
+any Gymnasium environment tells: no default spec (the config gives one), no reward
+structures beyond ``steps`` and ``cost`` (the generic property set: expected steps, expected
+cost, P(done), P(done ≤ k) and P(spec)), no exact model. The core is
+:class:`~ltlsafe.envs.generic.core.GymCore`, built from the config fields listed in
+:data:`CONFIG_OPTIONS`; the step limit is read from the environment (its ``TimeLimit``, a
+``max_steps`` attribute, or ``duration × policy_frequency`` as highway-env configures it).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from ltlsafe.envs.profile import EnvProfile
+from ltlsafe.errors import ConfigError
+
+#: A config's ``env`` prefix for a Gymnasium id.
+GYM_PREFIX = "gym:"
+#: The config fields a generic core takes as its options.
+CONFIG_OPTIONS = ("env_kwargs", "wrappers", "labelling", "vec_env", "shield_simulate")
+#: Step limit when the environment declares none.
+FALLBACK_HORIZON = 1000
+_HORIZONS: dict[str, int] = {}
+
+
+@dataclass(frozen=True)
+class GymProfile(EnvProfile):
+    """An :class:`EnvProfile` whose core, step limit and single env come from Gymnasium."""
+
+    def make_core(self, num_envs: int, options: Mapping[str, Any] | None = None) -> Any:
+        """The :class:`~ltlsafe.envs.generic.core.GymCore` of ``num_envs`` copies."""
+        from ltlsafe.envs.generic.core import GymCore
+
+        opts = _core_kwargs(options)
+        return GymCore(int(num_envs), env_id=self.gym_id, **opts)
+
+    def make_env(
+        self, options: Mapping[str, Any] | None = None, render_mode: str | None = None
+    ) -> Any:
+        """One labelled, flattened copy (what a trained model acts in)."""
+        from ltlsafe.envs.generic.single import make_env
+
+        opts = _core_kwargs(options)
+        opts.pop("vec_env", None)
+        return make_env(self.gym_id, render_mode=render_mode, **opts)
+
+    def horizon(self, options: Mapping[str, Any] | None = None) -> int:
+        """The environment's step limit under ``env_kwargs`` and ``wrappers``."""
+        opts = _core_kwargs(options)
+        key = json.dumps([self.gym_id, opts.get("env_kwargs"), opts.get("wrappers")], default=str)
+        if key not in _HORIZONS:
+            _HORIZONS[key] = probe_horizon(self.gym_id, opts)
+        return _HORIZONS[key]
+
+
+def _core_kwargs(options: Mapping[str, Any] | None) -> dict[str, Any]:
+    opts = dict(options or {})
+    unknown = sorted(set(opts) - set(CONFIG_OPTIONS))
+    if unknown:
+        raise ConfigError(
+            f"env_options: a Gymnasium environment takes no env_options ({', '.join(unknown)}); "
+            "its gymnasium.make arguments go in env_kwargs"
+        )
+    return opts
+
+
+def probe_horizon(env_id: str, options: Mapping[str, Any]) -> int:
+    """The step limit of one copy of ``env_id`` (see the module docstring)."""
+    from ltlsafe.envs.generic.single import apply_wrappers, gym_make
+
+    env = apply_wrappers(gym_make(env_id, options.get("env_kwargs")), options.get("wrappers") or ())
+    try:
+        if env.spec is not None and env.spec.max_episode_steps:
+            return int(env.spec.max_episode_steps)
+        unwrapped = env.unwrapped
+        steps = getattr(unwrapped, "max_steps", None)
+        if isinstance(steps, int) and steps > 0:
+            return steps
+        config = getattr(unwrapped, "config", None)  # highway-env: seconds × decisions/s
+        if isinstance(config, Mapping) and "duration" in config:
+            return int(round(float(config["duration"]) * float(config.get("policy_frequency", 1))))
+        return FALLBACK_HORIZON
+    finally:
+        env.close()
+
+
+_GYM_ID = re.compile(r"^(?:[\w.]+:)?[\w./-]+-v\d+$")
+
+
+def gym_profile(env: str) -> GymProfile | None:
+    """The profile of ``env`` when it names a Gymnasium environment, else ``None``.
+
+    ``gym:ID`` always does (an id Gymnasium does not know is an error when the core is
+    built); a bare ``ID`` does when Gymnasium knows it (after importing the packages of
+    :data:`~ltlsafe.envs.generic.single.KNOWN_PACKAGES`).
+    """
+    text = str(env)
+    if text.startswith(GYM_PREFIX):
+        gym_id = text[len(GYM_PREFIX) :]
+    elif _GYM_ID.match(text):
+        from ltlsafe.envs.generic.single import ensure_registered
+
+        try:
+            ensure_registered(text)
+        except ConfigError:
+            return None
+        gym_id = text
+    else:
+        return None
+    if not gym_id:
+        return None
+    return GymProfile(
+        name=text,
+        gym_id=gym_id,
+        core="ltlsafe.envs.generic.core:GymCore",
+        default_spec="",
+        config_options=CONFIG_OPTIONS,
+        default_horizon=FALLBACK_HORIZON,
+    )

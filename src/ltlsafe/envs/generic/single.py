@@ -1,0 +1,227 @@
+"""One copy of a Gymnasium environment as the generic core steps it.
+
+:func:`make_env` builds, in this order: ``gymnasium.make(env_id, **env_kwargs)``, the
+config's ``wrappers`` (each ``module:Class`` with its keyword arguments), :class:`Labelled`
+(runs the labelling hook on every step, inside the copy, so that an episode's *last* step
+is labelled before any autoreset, also in a subprocess) and :class:`FlatFloat` (the
+observation flattened by :func:`gymnasium.spaces.flatten` into a ``float32`` vector, what
+the trajectory schema records as ``obs_0 … obs_{d-1}``).
+
+:meth:`Labelled.ltlsafe_predict` answers the shield: the labels each candidate action
+would produce, from the environment's own ``predict_labels`` (any layer of the chain), or,
+when the config allows it for a deterministic environment (``shield_simulate``), by
+stepping a copy: the environment's ``clone()``/``restore(state)`` where it has both (the
+wrappers' own attributes are saved and put back too), otherwise ``copy.deepcopy`` of the
+chain below :class:`Labelled`. Errors inside a copy travel back as strings in ``info`` (a
+subprocess cannot raise into the trainer), and the core raises them.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib
+import importlib.util
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from ltlsafe.envs.generic.hooks import Labeller, load_target, wrapper_specs
+from ltlsafe.errors import ConfigError, LtlsafeError
+
+#: ``info`` key of the step's labels (set by :class:`Labelled`).
+LABELS_KEY = "ltlsafe_labels"
+#: ``info`` key of a hook error raised inside the copy: ``(error class name, message)``.
+ERROR_KEY = "ltlsafe_error"
+#: Packages that register Gymnasium ids on import, tried when an id is unknown.
+KNOWN_PACKAGES = ("minigrid", "highway_env")
+
+
+def ensure_registered(env_id: str) -> None:
+    """Make ``env_id`` known to Gymnasium, importing a known package if needed.
+
+    ``module:Id`` (Gymnasium's own form) imports ``module`` first.
+
+    Raises:
+        ConfigError: No package registers it; the message says how to name the package.
+    """
+    registry = gymnasium.envs.registry
+    module, sep, name = env_id.partition(":")
+    if sep:
+        try:
+            importlib.import_module(module)
+        except ImportError as exc:
+            raise ConfigError(f"env: cannot import {module!r} for {env_id!r}: {exc}") from None
+        env_id = name
+    if env_id in registry:
+        return
+    for package in KNOWN_PACKAGES:
+        if importlib.util.find_spec(package) is not None:
+            importlib.import_module(package)
+            if env_id in registry:
+                return
+    close = [k for k in registry if k.lower() == env_id.lower()]
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    raise ConfigError(
+        f"env: Gymnasium has no environment {env_id!r}{hint}; install its package "
+        "(pip install 'ltlsafe[envs]' brings minigrid and highway-env) or write env: "
+        "gym:module:Id so that the module registering it is imported first"
+    )
+
+
+def gym_make(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> gymnasium.Env[Any, Any]:
+    """``gymnasium.make(env_id, **env_kwargs)`` with one-line errors naming the field."""
+    ensure_registered(env_id)
+    try:
+        return gymnasium.make(env_id, **dict(env_kwargs or {}))
+    except TypeError as exc:
+        raise ConfigError(f"env_kwargs: {env_id!r} refused them: {exc}") from None
+    except gymnasium.error.Error as exc:
+        raise ConfigError(f"env: {exc}") from None
+
+
+def apply_wrappers(
+    env: gymnasium.Env[Any, Any], wrappers: Sequence[Any]
+) -> gymnasium.Env[Any, Any]:
+    """``env`` inside each of the config's ``wrappers``, in order."""
+    for i, (target, kwargs) in enumerate(wrapper_specs("wrappers", list(wrappers))):
+        cls = load_target(f"wrappers[{i}]", target, kind="class")
+        try:
+            env = cls(env, **kwargs)
+        except TypeError as exc:
+            raise ConfigError(f"wrappers[{i}]: {target} refused its arguments: {exc}") from None
+    return env
+
+
+def make_env(
+    env_id: str,
+    env_kwargs: Mapping[str, Any] | None = None,
+    wrappers: Sequence[Any] = (),
+    labelling: str = "",
+    shield_simulate: bool = False,
+    render_mode: str | None = None,
+) -> gymnasium.Env[Any, Any]:
+    """One labelled, flattened copy (see the module docstring)."""
+    kwargs = dict(env_kwargs or {})
+    if render_mode is not None:
+        kwargs["render_mode"] = render_mode
+    env = apply_wrappers(gym_make(env_id, kwargs), wrappers)
+    return FlatFloat(Labelled(env, Labeller(labelling), shield_simulate))
+
+
+class FlatFloat(gymnasium.ObservationWrapper):  # type: ignore[type-arg]
+    """The observation as a flat ``float32`` vector (:func:`gymnasium.spaces.flatten`)."""
+
+    def __init__(self, env: gymnasium.Env[Any, Any]) -> None:
+        super().__init__(env)
+        self.base_space = env.observation_space
+        try:
+            flat = spaces.flatten_space(self.base_space)
+        except (NotImplementedError, TypeError, ValueError):
+            flat = None
+        if not isinstance(flat, spaces.Box):
+            raise ConfigError(
+                f"wrappers: the observation space {self.base_space} cannot be flattened into "
+                "numbers; add a wrapper that keeps the numeric part (MiniGrid: "
+                "minigrid.wrappers:ImgObsWrapper)"
+            )
+        self.observation_space = spaces.Box(
+            flat.low.astype(np.float32), flat.high.astype(np.float32), flat.shape, np.float32
+        )
+
+    def observation(self, observation: Any) -> np.ndarray:
+        """The flattened ``float32`` observation."""
+        return np.asarray(spaces.flatten(self.base_space, observation), dtype=np.float32)
+
+
+class Labelled(gymnasium.Wrapper):  # type: ignore[type-arg]
+    """Puts the step's labels into ``info[LABELS_KEY]`` and predicts them for the shield.
+
+    Args:
+        env: The user-wrapped environment.
+        labeller: The checked labelling hook.
+        simulate: Whether candidate actions may be simulated on a copy (deterministic
+            environments only: a copy of a stochastic one predicts one possible outcome).
+    """
+
+    def __init__(self, env: gymnasium.Env[Any, Any], labeller: Labeller, simulate: bool) -> None:
+        super().__init__(env)
+        self.labeller = labeller
+        self.own_predict = _find(env, "predict_labels")
+        unwrapped = env.unwrapped
+        self.can_clone = callable(getattr(unwrapped, "clone", None)) and callable(
+            getattr(unwrapped, "restore", None)
+        )
+        #: How the shield's labels are predicted: ``own``, ``clone``, ``deepcopy`` or ``None``.
+        self.predictor = (
+            "own"
+            if self.own_predict is not None
+            else ("clone" if self.can_clone else "deepcopy")
+            if simulate
+            else None
+        )
+        self.discrete = isinstance(env.action_space, spaces.Discrete)
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        """Step and label (a hook error is reported in ``info[ERROR_KEY]``)."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info = dict(info)
+        try:
+            info[LABELS_KEY] = self.labeller(obs, action, info, self.env.unwrapped)
+        except LtlsafeError as exc:
+            info[ERROR_KEY] = (type(exc).__name__, str(exc))
+        return obs, reward, terminated, truncated, info
+
+    def _action(self, candidate: np.ndarray) -> Any:
+        return int(candidate[0]) if self.discrete else np.asarray(candidate, dtype=np.int64)
+
+    def ltlsafe_predict(self, candidates: np.ndarray) -> Any:
+        """``{label: (K,) array}`` for candidates ``(K, m)``, or ``(error class, message)``."""
+        cand = np.asarray(candidates, dtype=np.int64).reshape(len(candidates), -1)
+        try:
+            if self.predictor == "own":
+                assert self.own_predict is not None
+                out = self.own_predict(cand[:, 0] if self.discrete else cand)
+                return {str(k): np.asarray(v).reshape(len(cand)) for k, v in out.items()}
+            rows = [self._simulate(self._action(c)) for c in cand]
+        except LtlsafeError as exc:
+            return (type(exc).__name__, str(exc))
+        names = list(rows[0]) if rows else []
+        return {name: np.asarray([row[name] for row in rows]) for name in names}
+
+    def _simulate(self, action: Any) -> dict[str, Any]:
+        """The labels of ``action`` from a copy; the environment itself is unchanged."""
+        if self.predictor == "clone":
+            return self._simulate_clone(action)
+        sim = copy.deepcopy(self.env)
+        obs, _, _, _, info = sim.step(action)
+        return self.labeller(obs, action, dict(info), sim.unwrapped)
+
+    def _simulate_clone(self, action: Any) -> dict[str, Any]:
+        unwrapped = self.env.unwrapped
+        state = unwrapped.clone()  # type: ignore[attr-defined]
+        saved = []
+        layer: Any = self.env
+        while isinstance(layer, gymnasium.Wrapper):  # step counters of TimeLimit & co.
+            saved.append(
+                (layer, {k: copy.deepcopy(v) for k, v in vars(layer).items() if k != "env"})
+            )
+            layer = layer.env
+        try:
+            obs, _, _, _, info = self.env.step(action)
+            return self.labeller(obs, action, dict(info), unwrapped)
+        finally:
+            unwrapped.restore(state)  # type: ignore[attr-defined]
+            for layer, attrs in saved:
+                vars(layer).update(attrs)
+
+
+def _find(env: gymnasium.Env[Any, Any], name: str) -> Any:
+    """A callable attribute of any layer of the chain, or ``None``."""
+    try:
+        value = env.get_wrapper_attr(name)
+    except AttributeError:
+        return None
+    return value if callable(value) else None

@@ -1,0 +1,196 @@
+"""The report of any experiment that is not one of the paper's: per-mode tables and claims.
+
+The paper's Tables 1–4 and its claims belong to the paper's two experiments (``serving``,
+``nuclear``: :data:`PAPER_EXPERIMENTS`). A sweep over any other environment (a MiniGrid
+study, highway-env, …) gets instead
+
+* :func:`outcome_table` — one row per constraint mode: the mean over its runs (seeds and
+  configs) of evaluation reward, violations per episode, violation and completion rates,
+  steps, the DTMC's P(no violation) and shield interventions, each with a 95 % Student-t
+  interval over the runs (the runs are the independent samples, not the episodes);
+* :func:`mode_claims` — "mode X violates the spec less than mode none", for every mode X
+  the sweep trained beside ``none``, decided by the stratified permutation test of
+  :mod:`ltlsafe.report.statistics` (mode labels permuted within each config);
+* the generic figures (:func:`generic_figures`): the environment picture and an episode GIF
+  when the environment renders ``rgb_array``, evaluation reward per episode, learning
+  curves and the Pareto front.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ltlsafe.report.claims import FULL_SEEDS, Claim
+from ltlsafe.report.figures import (
+    Figure,
+    environment_media,
+    learning_curves,
+    pareto,
+    reward_episodes,
+)
+from ltlsafe.report.results import metric
+from ltlsafe.report.statistics import stratified_permutation
+from ltlsafe.report.tables import Table, configs, fmt, fmt_ci, modes
+from ltlsafe.stats import mean_ci
+
+#: The experiments whose report has the paper's tables and claims.
+PAPER_EXPERIMENTS = ("serving", "nuclear")
+#: The unconstrained mode every other mode is compared with.
+BASELINE = "none"
+
+#: Outcome table columns: header → quantity read by :func:`_value`.
+_COLUMNS = (
+    ("Reward", "reward"),
+    ("Violations / episode", "violations"),
+    ("Violation rate", "violation_rate"),
+    ("Completion rate", "completion_rate"),
+    ("Steps", "steps"),
+    ("P(no violation), DTMC", "no_violation"),
+    ("Interventions / episode", "interventions"),
+)
+
+
+def is_paper(experiment: str) -> bool:
+    """Whether ``experiment`` is one of the paper's (its report has the paper's tables)."""
+    return str(experiment) in PAPER_EXPERIMENTS
+
+
+def _ok(df: pd.DataFrame) -> pd.DataFrame:
+    return df[df["status"] == "ok"] if "status" in df.columns else df
+
+
+def _arm(df: pd.DataFrame) -> pd.Series:
+    return df["arm" if "arm" in df.columns else "mode"].astype(str)
+
+
+def _value(row: pd.Series, quantity: str) -> float:
+    """One run's quantity: rates as recorded, DTMC values of the trajectory chain, else MC."""
+    if quantity in ("violation_rate", "completion_rate"):
+        return _number(row.get(quantity))
+    if quantity == "no_violation":
+        for backend in ("storm", "builtin", "prism"):
+            value = _number(row.get(f"dtmc_{backend}_no_violation"))
+            if not math.isnan(value):
+                return value
+        return math.nan
+    return float(metric(row, quantity))
+
+
+def _number(value: Any) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _cell(values: list[float]) -> str:
+    finite = [v for v in values if math.isfinite(v)]
+    if not finite:
+        return "–"
+    if len(finite) == 1:
+        return fmt(finite[0])
+    est = mean_ci(np.asarray(finite))
+    return f"{fmt(est.value)} {fmt_ci(est.low, est.high)}"
+
+
+def outcome_table(df: pd.DataFrame) -> Table:
+    """One row per mode: each quantity's mean over the runs with its 95 % CI."""
+    ok = _ok(df)
+    table = Table(
+        "outcomes",
+        "Outcomes per constraint mode",
+        ["Mode", "Runs", *(h for h, _ in _COLUMNS)],
+        note=(
+            "Mean over the mode's runs (seeds × configs) with a 95 % Student-t interval over "
+            "the runs; each run's value is the mean over its evaluation episodes (violations: "
+            "newly counted violations of the spec per episode; violation rate: episodes whose "
+            'monitor reported a violation). P(no violation) is P=? [G !"violated"] on each '
+            "run's trajectory DTMC."
+        ),
+    )
+    arms = _arm(ok) if len(ok) else pd.Series(dtype=str)
+    for mode in modes(df):
+        group = ok[arms == mode]
+        cells = [_cell([_value(r, q) for _, r in group.iterrows()]) for _, q in _COLUMNS]
+        table.rows.append([mode, str(len(group)), *cells])
+    return table
+
+
+def _per_config(df: pd.DataFrame, mode: str, quantity: str) -> list[list[float]]:
+    ok = _ok(df)
+    arms = _arm(ok)
+    out = []
+    for ts, lr in configs(df) or [(None, None)]:
+        group = ok[arms == mode]
+        if ts is not None:
+            ts_col = pd.to_numeric(group["total_timesteps"], errors="coerce")
+            lr_col = pd.to_numeric(group["learning_rate"], errors="coerce")
+            group = group[(ts_col == ts) & np.isclose(lr_col, lr)]
+        out.append([v for _, r in group.iterrows() if math.isfinite(v := _value(r, quantity))])
+    return out
+
+
+def mode_claims(df: pd.DataFrame, quantity: str = "violations") -> list[Claim]:
+    """``mode X violates less than none`` for every mode X beside ``none``, tested."""
+    present = modes(df)
+    if BASELINE not in present:
+        return []
+    claims = []
+    base = _per_config(df, BASELINE, quantity)
+    for mode in (m for m in present if m != BASELINE):
+        other = _per_config(df, mode, quantity)
+        result = stratified_permutation(other, base, lower=True)
+        n_other = min((len(x) for x in other if x), default=0)
+        n_base = min((len(x) for x in base if x), default=0)
+        means = (
+            f"{quantity} per episode, mean over runs: {mode} "
+            f"{fmt(np.mean(sum(other, [])) if sum(other, []) else math.nan)} vs {BASELINE} "
+            f"{fmt(np.mean(sum(base, [])) if sum(base, []) else math.nan)}."
+        )
+        status = result.status() if result.n else "inconclusive"
+        evidence = means
+        if result.n:
+            evidence += (
+                f" Effect {fmt(result.effect)} [{fmt(result.effect_ci[0])}, "
+                f"{fmt(result.effect_ci[1])}], p = {result.p_claimed:.3g} as claimed "
+                f"({result.p_against:.3g} against), n = {result.n}."
+            )
+        claims.append(
+            Claim(
+                "this sweep",
+                f"Mode {mode} violates the spec less than mode {BASELINE}.",
+                status,
+                evidence,
+                result,
+                indicative=min(n_other, n_base) < FULL_SEEDS,
+            )
+        )
+    return claims
+
+
+def generic_figures(
+    df: pd.DataFrame,
+    experiment: str,
+    sweep_dir: str | os.PathLike[str],
+    selection_table: pd.DataFrame,
+    best: dict[str, Any],
+    *,
+    media: bool = True,
+) -> list[Figure]:
+    """The figures of a non-paper experiment, in report order; those without data left out."""
+    root = Path(sweep_dir)
+    out = root / "figures"
+    out.mkdir(parents=True, exist_ok=True)
+    figures: list[Figure | None] = []
+    if media:
+        figures += environment_media(experiment, root, out, best)
+    figures.append(reward_episodes(df, root, out))
+    figures.append(learning_curves(df, root, out))
+    figures.append(pareto(selection_table, best, out))
+    return [f for f in figures if f is not None]
