@@ -25,6 +25,13 @@ File metadata is a JSON object stored under the Parquet schema-metadata key ``lt
 ``env_id``, ``env_options``, ``spec``, ``policy`` (run id or ``"random"``),
 ``deterministic``, ``seed``, ``episodes``, ``ltlsafe_version``.
 
+A Gymnasium environment brought in by a config (``env: gym:ID``, docs/own_env.md) records
+its observation as :func:`gymnasium.spaces.flatten` makes it after the config's wrappers:
+``Box`` entries in C order, ``Discrete(n)`` as an n-way one-hot, ``Dict``/``Tuple`` parts
+concatenated in key order, cast to float32 (MiniGrid's 7×7×3 view: ``obs_0 … obs_146``,
+row by row, 3 numbers per cell). A ``Discrete`` action is one column, ``action_0``; its labels
+are what the config's labelling hook returned.
+
 The file is plain Parquet: ``pandas.read_parquet(path)`` reads the table in one call;
 :func:`read_trajectories` also returns the metadata.
 """
