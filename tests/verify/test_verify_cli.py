@@ -43,8 +43,10 @@ def test_cli_writes_verify_json_and_dtmc_files(tmp_path, capsys):
     assert steps["trajectory"]["builtin"] == pytest.approx(mean_len, rel=1e-9)
     assert steps["mc"]["value"] == pytest.approx(mean_len)
     assert steps["mc"]["low"] < mean_len < steps["mc"]["high"]
-    lo, hi = steps["trajectory"]["interval"]
-    assert lo <= mean_len <= hi
+    assert "interval" not in steps["trajectory"]  # totals keep their Monte Carlo interval
+    no_collision = result["results"]["no_collision"]
+    lo, hi = no_collision["trajectory"]["interval"]
+    assert 0.0 <= lo <= no_collision["trajectory"]["builtin"] <= hi <= 1.0
     assert result["trajectory"]["dtmc"]["episodes"] == 80
     assert result["induced"] is None
     files = result["trajectory"]["files"]

@@ -17,7 +17,6 @@ parses its arguments and calls :func:`verify_run`.
 
 from __future__ import annotations
 
-import re
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -473,51 +472,39 @@ def _trajectory_chain(
     return built, ChainReport(built.info, values, seconds), skipped
 
 
-#: ``R{"r"}=? [F φ]``: an expected total until φ.
-_TOTAL_UNTIL = re.compile(r'^\s*(R\{"[^"]+"\}\s*=\s*\?)\s*\[\s*F\s+.*\]\s*$', re.DOTALL)
-
-
-def interval_property(text: str, horizon: int) -> str:
-    """The property checked on the interval DTMC: totals until the end become H-step totals.
-
-    The interval model lets "nature" pick any row inside the boxes, including ones that
-    nearly close a loop, so the maximum of an expected total until ``done`` runs away
-    (values of 10^5 steps on 20-step episodes) and robust value iteration takes seconds to
-    find it. Episodes are cut at the step limit ``H`` anyway: the bound on the total over
-    the first ``H`` steps is finite, converges in ``H`` iterations and is what an episode
-    can measure.
-    """
-    m = _TOTAL_UNTIL.match(text)
-    return f"{m.group(1)} [C<={int(horizon)}]" if m else text
-
-
 def _interval_block(
     built: Any, checked: Mapping[str, str], confidence: float, horizon: int
 ) -> dict[str, Any]:
-    """Interval-DTMC bounds of the checked properties, or why there are none."""
+    """Interval-DTMC bounds of the checked probabilities, or why there are none.
+
+    Only probabilities (``P=?``) get bounds. The interval model lets "nature" pick any row
+    inside the boxes, including rows that nearly close a loop, so the maximum of an expected
+    total runs away (10^5 steps on 20-step episodes, and seconds of robust value iteration
+    per property); bounding the total over the first ``horizon`` steps instead is finite
+    but measures another quantity than the point value beside it. Totals keep their Monte
+    Carlo interval.
+    """
     from ltlsafe.verify.intervals import interval_bounds
 
     if built.dtmc.n_states > INTERVAL_STATE_LIMIT:
         return {"error": f"more than {INTERVAL_STATE_LIMIT} states: skipped"}
+    probabilities = {k: t for k, t in checked.items() if t.lstrip().startswith("P")}
     t0 = time.perf_counter()
-    texts = [interval_property(t, horizon) for t in checked.values()]
     try:
         bounds = interval_bounds(
             built.dtmc,
-            texts,
+            list(probabilities.values()),
             confidence=confidence,
             initial_counts=np.rint(built.dtmc.initial * built.episodes),
         )
     except (LtlsafeError, RuntimeError, ImportError) as exc:
         return {"error": str(exc)}
     return {
-        "bounds": {k: list(b) for k, b in zip(checked, bounds)},
-        "checked": {k: t for k, t in zip(checked, texts) if t != checked[k]},
+        "bounds": {k: list(b) for k, b in zip(probabilities, bounds)},
         "seconds": time.perf_counter() - t0,
         "method": "per-row Bonferroni-Wilson intervals on observed transitions and "
-        "on the initial distribution, Storm robust value iteration (min/max); expected "
-        f"totals until the end are bounded over the first {int(horizon)} steps (the step "
-        "limit), since the interval model's maximum of an unbounded total runs away",
+        "on the initial distribution, Storm robust value iteration (min/max); probabilities "
+        "only (an interval model's maximum of an expected total runs away)",
     }
 
 
