@@ -104,9 +104,10 @@ def _verify(run_dir: Path, settings: Mapping[str, Any]) -> VerifyReport:
     from ltlsafe.verify.pipeline import verify_run
 
     backends = settings.get("backends", ["storm", "builtin"])
+    abstraction = settings.get("abstraction")
     return verify_run(
         run_dir,
-        abstraction=str(settings.get("abstraction", "exact")),
+        abstraction=None if abstraction is None else str(abstraction),
         backends=list(backends) if isinstance(backends, (list, tuple)) else [str(backends)],
         induced=bool(settings.get("induced", False)),
         validate=int(settings.get("validate", 0) or 0),

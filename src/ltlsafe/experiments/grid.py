@@ -62,7 +62,7 @@ SELECT_KEYS = ("safety_metric", "threshold", "reward_metric", "min_completion")
 DEFAULT_EVALUATE: dict[str, Any] = {"episodes": 100, "deterministic": True, "seed": 10_000}
 DEFAULT_VERIFY: dict[str, Any] = {
     "enabled": True,
-    "abstraction": "exact",
+    "abstraction": None,  # None: the run config's (a generic env's own), else "exact"
     "backends": ["storm", "builtin"],
     "induced": False,
 }
