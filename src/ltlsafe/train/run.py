@@ -124,22 +124,8 @@ def seed_everything(seed: int) -> None:
         raise ConfigError(f"seed: must be >= 0, got {seed!r}")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     torch.set_num_threads(1)  # 2 threads on a busy 2-core box is 10-50x slower (REFERENCE.md)
-    _deterministic_kernels(torch)
+    torch.use_deterministic_algorithms(True, warn_only=True)
     set_random_seed(int(seed) % 2**32)
-
-
-def _deterministic_kernels(torch: Any) -> None:
-    """``torch.use_deterministic_algorithms(True, warn_only=True)`` without its import cost.
-
-    The public call also sets ``torch._inductor.config.deterministic``, and importing the
-    inductor (and dynamo) costs ≈ 2 s per process — a compiler no ltlsafe run uses. The
-    flag eager kernels read is the C one, set directly when this torch has it.
-    """
-    setter = getattr(torch._C, "_set_deterministic_algorithms", None)
-    if setter is None:
-        torch.use_deterministic_algorithms(True, warn_only=True)
-    else:
-        setter(True, warn_only=True)
 
 
 def build_layer(config: TrainConfig, core: Any) -> Any:
