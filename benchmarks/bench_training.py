@@ -10,7 +10,8 @@ Parts:
 
 1. ``throughput`` — end-to-end PPO training on Serving Robots, same timesteps, same process:
    ltlsafe's defaults (``ltlsafe.train.train``: 32 batched copies, rollout 32, minibatch
-   512, 5 epochs, γ 0.95, constraint layer in mode ``none``) against SB3's PPO with its own defaults
+   512, 5 epochs, γ 0.95, constraint layer in mode ``none``, the environment's own policy
+   ``ServingPolicy``; also with ``MlpPolicy``, and the fast preset) against SB3's PPO with its own defaults
    (n_steps 2048, batch 64, 10 epochs) on ``DummyVecEnv`` of 8 single
    ``ltlsafe/ServingRobots-v0`` envs. Target ≥ 5×.
 2. ``overhead`` — the same training in modes ``penalty``, ``lagrangian`` and ``shield`` against
@@ -111,33 +112,49 @@ FAST_PRESET = {"n_envs": 64, "n_steps": 64, "batch_size": 1024, "n_epochs": 4}
 
 
 def part_throughput(root: Path, timesteps: int, repeats: int) -> dict[str, Any]:
-    ours, fast, theirs = [], [], []
-    _ltlsafe_train({"total_timesteps": 4096}, root, "warmup")  # first torch/SB3 calls are slow
-    for r in range(repeats):
-        ours.append(_ltlsafe_train({"total_timesteps": timesteps, "seed": r}, root, f"tp{r}"))
-        fast.append(
-            _ltlsafe_train(
-                {"total_timesteps": timesteps, "seed": r, **FAST_PRESET}, root, f"tpf{r}"
-            )
-        )
-        theirs.append(_sb3_defaults(timesteps, seed=r))
-        print(
-            f"  repeat {r}: ltlsafe defaults {ours[-1]:.0f} steps/s, fast preset {fast[-1]:.0f}, "
-            f"SB3 defaults {theirs[-1]:.0f} steps/s",
-            flush=True,
-        )
-    a, f, b = statistics.median(ours), statistics.median(fast), statistics.median(theirs)
-    print(
-        f"throughput: ltlsafe defaults {a:.0f} steps/s, fast preset {FAST_PRESET} {f:.0f} steps/s, "
-        f"SB3 defaults on DummyVecEnv(8) {b:.0f} steps/s -> {a / b:.1f}x / {f / b:.1f}x (target >= 5x)"
-    )
-    return {
-        "ltlsafe": ours,
-        "fast_preset": fast,
-        "sb3_defaults": theirs,
-        "ratio": a / b,
-        "fast_ratio": f / b,
+    """ltlsafe's defaults (the env's ServingPolicy), the same with MlpPolicy, the fast preset,
+    and SB3's defaults, interleaved; steps per wall second and per CPU second of this process."""
+    trainers: dict[str, Any] = {
+        "ltlsafe defaults (ServingPolicy)": lambda r: _ltlsafe_train_timed(
+            {"total_timesteps": timesteps, "seed": r}, root, f"tp{r}"
+        ),
+        "ltlsafe defaults, policy=MlpPolicy": lambda r: _ltlsafe_train_timed(
+            {"total_timesteps": timesteps, "seed": r, "policy": "MlpPolicy"}, root, f"tpm{r}"
+        ),
+        f"fast preset {FAST_PRESET}": lambda r: _ltlsafe_train_timed(
+            {"total_timesteps": timesteps, "seed": r, **FAST_PRESET}, root, f"tpf{r}"
+        ),
+        "SB3 PPO defaults on DummyVecEnv(8)": lambda r: _sb3_defaults_timed(timesteps, seed=r),
     }
+    _ltlsafe_train({"total_timesteps": 4096}, root, "warmup")  # first torch/SB3 calls are slow
+    rates: dict[str, list[tuple[float, float]]] = {name: [] for name in trainers}
+    for r in range(repeats):
+        for name, run in trainers.items():
+            rates[name].append(run(r))
+            print(
+                f"  repeat {r}: {name}: {rates[name][-1][0]:.0f} steps/s wall, "
+                f"{rates[name][-1][1]:.0f} per CPU s",
+                flush=True,
+            )
+    base = "SB3 PPO defaults on DummyVecEnv(8)"
+    wall = {n: statistics.median(v[0] for v in vals) for n, vals in rates.items()}
+    cpu = {n: statistics.median(v[1] for v in vals) for n, vals in rates.items()}
+    print(f"throughput ({timesteps} steps, median of {repeats}; target >= 5x SB3 defaults):")
+    print("| trainer | steps/s (wall) | vs SB3 defaults | steps per CPU s | vs SB3 defaults |")
+    print("|---|---:|---:|---:|---:|")
+    for name in trainers:
+        print(
+            f"| {name} | {wall[name]:,.0f} | {wall[name] / wall[base]:.1f}x | "
+            f"{cpu[name]:,.0f} | {cpu[name] / cpu[base]:.1f}x |"
+        )
+    return {"wall": wall, "cpu": cpu, "runs": rates}
+
+
+def _sb3_defaults_timed(timesteps: int, seed: int = 0) -> tuple[float, float]:
+    cpu = time.process_time()
+    wall_rate = _sb3_defaults(timesteps, seed)
+    # The wall figure times learn() only; the CPU figure includes building the model too.
+    return wall_rate, timesteps / (time.process_time() - cpu)
 
 
 def _env_side(mode: str, steps: int = 400, n: int = 32) -> float:

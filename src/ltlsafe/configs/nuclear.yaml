@@ -20,9 +20,10 @@ base:
   progress_bar: false
   tensorboard: false
 evaluate: {episodes: 100, deterministic: true, seed: 10000}
-# validate: Monte Carlo over 10,000 fresh episodes beside the exact induced DTMC and the DTMC
-# from the 100 evaluation episodes (the paper's method): the report's exact-vs-estimated table.
-verify: {enabled: true, abstraction: exact, backends: [storm, builtin], induced: true, validate: 10000}
+# validate_best: Monte Carlo over 10,000 fresh episodes of the selected run, beside its exact
+# induced DTMC and the DTMC from its 100 evaluation episodes (the paper's method): the report's
+# exact-vs-estimated table. Run once after the sweep (≈ 4 s), not in each of the 250 cells.
+verify: {enabled: true, abstraction: exact, backends: [storm, builtin], induced: true, validate_best: 10000}
 seeds: [0, 1, 2, 3, 4]      # claims are tested across seeds (report/claims.py)
 grid:
   - name: paper

@@ -22,9 +22,10 @@ evaluate: {episodes: 100, deterministic: true, seed: 10000}
 # collision label — is the validated best of the abstractions whose states are not mostly
 # visited once: on 12 runs of this file's settings (2 pairs x {none, penalty} x 3 seeds, 100
 # evaluation episodes, 1000 fresh ones each) its mean score was 1.49 against grid:2:obs 1.59
-# and grid:5:obs 7.5 (docs/verify.md). validate: each run scores the candidates again on
-# 1000 fresh episodes (the report's validation table).
-verify: {enabled: true, abstraction: cells5, backends: [storm, builtin], induced: false, validate: 1000}
+# and grid:5:obs 7.5 (docs/verify.md). validate_best: after the sweep, `reproduce` scores the
+# candidates again on 1000 fresh episodes of the selected run (the report's validation table;
+# `validate: N` would do it in every cell).
+verify: {enabled: true, abstraction: cells5, backends: [storm, builtin], induced: false, validate_best: 1000}
 seeds: [0, 1, 2, 3, 4]      # claims are tested across seeds (report/claims.py)
 grid:
   # The paper's pairs, with (penalty) and without (none) the constraint — Tables 1-2, Figs 3-5.
@@ -54,4 +55,4 @@ quick:                     # the README's main job: ~1-2 minutes on 2 cores, eve
   seeds: [0]                 # one seed (claims are then indicative only)
   scale: {total_timesteps: 0.5}   # 20k/30k/40k: greedy policies finish 87-100 % of episodes (BENCHMARKS.md "Learning")
   evaluate: {episodes: 50}
-  verify: {validate: 200}     # fresh episodes for the abstraction validation table
+  verify: {validate_best: 200}   # fresh episodes for the abstraction validation table

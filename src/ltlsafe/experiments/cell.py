@@ -93,14 +93,19 @@ def finish_cell(
 
     if cell.verify.get("enabled", True):
         start = time.perf_counter()
-        report = _verify(run_dir, cell.verify)
+        report = run_verify(run_dir, cell.verify)
         metrics["time_verify_s"] = time.perf_counter() - start
         metrics["verify_status"] = "ok"
         metrics.update(flatten_verify(report))
     return metrics
 
 
-def _verify(run_dir: Path, settings: Mapping[str, Any]) -> VerifyReport:
+def run_verify(run_dir: Path, settings: Mapping[str, Any]) -> VerifyReport:
+    """Verify a run with a cell's ``verify`` settings (``abstraction``, ``backends``, …).
+
+    ``validate`` is the number of fresh episodes of the validation block (0: none);
+    ``validate_best`` is not read here (``reproduce`` validates the selected run only).
+    """
     from ltlsafe.verify.pipeline import verify_run
 
     backends = settings.get("backends", ["storm", "builtin"])

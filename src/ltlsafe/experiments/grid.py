@@ -56,7 +56,7 @@ TOP_LEVEL_KEYS = (
 BLOCK_KEYS = ("name", "paired", "product", "set")
 QUICK_KEYS = ("seeds", "grid", "evaluate", "verify", "base", "scale", "select", "report")
 EVALUATE_KEYS = ("episodes", "deterministic", "seed")
-VERIFY_KEYS = ("abstraction", "backends", "induced", "enabled", "validate")
+VERIFY_KEYS = ("abstraction", "backends", "induced", "enabled", "validate", "validate_best")
 SELECT_KEYS = ("safety_metric", "threshold", "reward_metric", "min_completion")
 
 DEFAULT_EVALUATE: dict[str, Any] = {"episodes": 100, "deterministic": True, "seed": 10_000}
@@ -84,7 +84,9 @@ class Cell:
         base: The sweep's base training config (nested mapping).
         evaluate: Evaluation settings (``episodes``, ``deterministic``, ``seed``).
         verify: Verification settings (``enabled``, ``abstraction``, ``backends``, ``induced``,
-            ``validate``: fresh episodes to score abstractions on).
+            ``validate``: fresh episodes to score abstractions on, in every cell;
+            ``validate_best``: the same for the run the report selects only, after the
+            sweep, by ``ltlsafe reproduce``).
         experiment: The sweep's experiment name (``serving``, ``nuclear``…).
         block: Name of the grid block the cell came from.
         nominal: For a quick (scaled) cell, the unscaled values of the scaled keys

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,7 +29,8 @@ class ReproduceResult:
     Attributes:
         out_dir: The output directory.
         ok, failed, skipped: Cell counts.
-        sweep_s, report_s: Wall times.
+        sweep_s, validate_s, report_s: Wall times (``validate_s``: the selected run's
+            fresh-episode validation, :func:`validate_selected`).
         files: Report outputs by name.
     """
 
@@ -37,6 +39,7 @@ class ReproduceResult:
     failed: int = 0
     skipped: int = 0
     sweep_s: float = 0.0
+    validate_s: float = 0.0
     report_s: float = 0.0
     files: dict[str, Path] = field(default_factory=dict)
 
@@ -44,7 +47,9 @@ class ReproduceResult:
         """A short human summary for the CLI."""
         lines = [
             f"{self.ok} cells ok, {self.failed} failed, {self.skipped} skipped; "
-            f"sweep {self.sweep_s:.0f}s, report {self.report_s:.0f}s",
+            f"sweep {self.sweep_s:.0f}s, "
+            + (f"validation {self.validate_s:.0f}s, " if self.validate_s else "")
+            + f"report {self.report_s:.0f}s",
         ]
         lines += [f"  {name}: {path}" for name, path in self.files.items()]
         return "\n".join(lines)
@@ -136,10 +141,20 @@ def reproduce(
     }
     write_json(out_dir / "timing.json", timing)  # the report quotes the sweep's wall time
     started = time.perf_counter()
+    try:
+        validated = validate_selected(out_dir)
+    except Exception as exc:  # the sweep is done and kept: the report is still built
+        warnings.warn(f"validating the selected run failed, report without it: {exc}", stacklevel=1)
+        validated = None
+    validate_s = time.perf_counter() - started
+    if validated:
+        timing.update(validated=validated, validate_s=validate_s)
+    started = time.perf_counter()
     files = build_report(out_dir, media=media)
     report_s = time.perf_counter() - started
     write_json(
-        out_dir / "timing.json", {**timing, "report_s": report_s, "total_s": sweep_s + report_s}
+        out_dir / "timing.json",
+        {**timing, "report_s": report_s, "total_s": sweep_s + validate_s + report_s},
     )
     return ReproduceResult(
         out_dir=out_dir,
@@ -147,6 +162,42 @@ def reproduce(
         failed=summary.count("failed"),
         skipped=summary.count("skipped"),
         sweep_s=sweep_s,
+        validate_s=validate_s if validated else 0.0,
         report_s=report_s,
         files=files,
     )
+
+
+def validate_selected(sweep_dir: str | os.PathLike[str]) -> str | None:
+    """Validate the run the report will select on fresh episodes (``verify.validate_best``).
+
+    The report shows one run's validation (the abstractions scored against fresh Monte
+    Carlo, and on a known model exact vs the paper's method vs Monte Carlo). Validating that
+    run alone, after the selection, spares every other cell its fresh episodes: on the
+    Nuclear study 10,000 episodes cost ≈ 4 s per cell, 250 cells. A run already validated
+    on as many episodes is left as it is (a resumed ``reproduce``).
+
+    Returns:
+        The run id validated (or found validated), else ``None`` (no run selected, or its
+        cell sets no ``validate_best``).
+    """
+    from ltlsafe.experiments.cell import run_verify
+    from ltlsafe.report.html import choose_best
+    from ltlsafe.report.results import collect
+    from ltlsafe.rundir import read_json_or_none
+
+    root = Path(sweep_dir)
+    df = collect(root)
+    run_id = (choose_best(root, df)[1].get("best") or {}).get("run_id")
+    if not run_id:
+        return None
+    run_dir = root / "runs" / str(run_id)
+    cell = read_json_or_none(run_dir / "cell.json") or {}
+    settings = dict(cell.get("verify") or {})
+    episodes = int(settings.get("validate_best") or 0)
+    if episodes <= 0 or not settings.get("enabled", True):
+        return None
+    done = (read_json_or_none(run_dir / "verify.json") or {}).get("validation") or {}
+    if int(done.get("episodes") or 0) != episodes:
+        run_verify(run_dir, {**settings, "validate": episodes})
+    return str(run_id)

@@ -89,17 +89,8 @@ def build_report(
     df = collect(root)
     meta = _sweep_meta(root)
     experiment = str(meta.get("experiment") or (df["experiment"].iloc[0] if len(df) else "sweep"))
-    settings = {
-        **(meta.get("select") or {}),
-        **{k: v for k, v in (select or {}).items() if v is not None},
-    }
-    rule = SelectionRule.from_dict(settings, default_safety=safety_quantity(experiment))
+    rule, best = choose_best(root, df, select)
     selection = candidates(df, rule) if len(df) else pd.DataFrame()
-    best = (
-        select_best(df, rule, sweep_dir=root)
-        if len(df)
-        else {"rule": rule.describe(), "best": None, "pareto_front": []}
-    )
     best["generated"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     write_json(root / "best.json", best)
 
@@ -276,6 +267,31 @@ def _figure_html(figure: Figure) -> str:
         f"<figcaption>{html.escape(figure.caption)} <span class='note'>(figures/{html.escape(figure.path.name)})</span>"
         "</figcaption></figure>"
     )
+
+
+def choose_best(
+    sweep_dir: str | os.PathLike[str],
+    df: pd.DataFrame,
+    select: dict[str, Any] | None = None,
+) -> tuple[SelectionRule, dict[str, Any]]:
+    """The selection rule of a sweep and what it picks from ``df`` (``best.json``'s content).
+
+    Args:
+        sweep_dir: The sweep directory (its ``sweep.json`` holds the ``select`` section).
+        df: The sweep's results (:func:`~ltlsafe.report.results.collect`).
+        select: Settings overriding the sweep file's (as :func:`build_report`).
+    """
+    root = Path(sweep_dir)
+    meta = _sweep_meta(root)
+    experiment = str(meta.get("experiment") or (df["experiment"].iloc[0] if len(df) else "sweep"))
+    settings = {
+        **(meta.get("select") or {}),
+        **{k: v for k, v in (select or {}).items() if v is not None},
+    }
+    rule = SelectionRule.from_dict(settings, default_safety=safety_quantity(experiment))
+    if not len(df):
+        return rule, {"rule": rule.describe(), "best": None, "pareto_front": []}
+    return rule, select_best(df, rule, sweep_dir=root)
 
 
 def _sweep_meta(root: Path) -> dict[str, Any]:

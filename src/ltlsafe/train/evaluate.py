@@ -156,11 +156,30 @@ def _actor(
     if config.mode == "shield" and config.shield_tiebreak == "policy":
         venv.set_policy(model.policy)
 
-    def act(obs: np.ndarray) -> np.ndarray:
-        actions, _ = model.predict(obs, deterministic=deterministic)
-        return np.asarray(actions)
+    return ModelActor(model, deterministic)
 
-    return act
+
+class ModelActor:
+    """A trained model's ``obs -> actions`` (SB3 ``predict``), one row per copy.
+
+    Each row's action depends on that row's observation only, so :func:`rollout` asks for
+    the copies still running and no more: a batch of fresh episodes whose longest one runs
+    to the horizon then costs one forward pass over the stragglers per step, not over all.
+
+    Args:
+        model: An SB3 model (``predict``).
+        deterministic: Greedy actions (else sampled).
+    """
+
+    rows_independent = True
+
+    def __init__(self, model: Any, deterministic: bool) -> None:
+        self.model = model
+        self.deterministic = bool(deterministic)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        actions, _ = self.model.predict(obs, deterministic=self.deterministic)
+        return np.asarray(actions)
 
 
 def rollout(
@@ -193,11 +212,19 @@ def rollout(
     chunks: list[dict[str, np.ndarray]] = []
     per_episode = {name: np.zeros(n) for name in (*_TOTALS.values(), "completed", "violated")}
     summed = {column: np.zeros(n) for column in sums}
+    by_row = bool(getattr(actor, "rows_independent", False))
+    actions: np.ndarray | None = None
     for _ in range(MAX_EVAL_STEPS):
         if not active.any():
             break
         raw = venv.raw_obs.copy()
-        obs, _, _, _ = venv.step(actor(obs))
+        if actions is None or not by_row or active.all():
+            actions = np.asarray(actor(obs))
+        else:
+            # Finished copies repeat their last action; their steps are not recorded.
+            actions = actions.copy()
+            actions[active] = actor(obs[active])
+        obs, _, _, _ = venv.step(actions)
         record = venv.record
         idx = np.flatnonzero(active)
         row = _step_rows(raw, record, idx, t)
@@ -213,9 +240,11 @@ def rollout(
         per_episode["completed"][done] = record.terminated[done]
         t[idx] += 1
         active &= ~done
-    frame = pd.DataFrame({k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]})
-    order = np.lexsort((frame["t"].to_numpy(), frame["episode"].to_numpy()))
-    frame = frame.iloc[order].reset_index(drop=True)
+    columns = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
+    # Episode-major order, applied to the columns before the frame is built (a frame's
+    # ``iloc`` reorder copies every block again: ≈ 40 % of a 10,000-episode validation).
+    order = np.lexsort((columns["t"], columns["episode"]))
+    frame = pd.DataFrame({k: v[order] for k, v in columns.items()})
     per_episode["violated"] = (per_episode["violated"] > 0).astype(np.float64)
     per_episode.update(summed)
     return frame, per_episode

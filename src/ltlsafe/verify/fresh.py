@@ -117,17 +117,14 @@ def _actor_factory(
         raise ConfigError(f"run: {str(run.root)!r} has no model.zip for fresh episodes")
     from stable_baselines3 import PPO
 
+    from ltlsafe.train.evaluate import ModelActor
+
     model = PPO.load(run.model, device="cpu")
     deterministic = bool(metadata.get("deterministic", True))
 
     def make(venv: Any, seed: int) -> Actor:
         if config.mode == "shield" and config.shield_tiebreak == "policy":
             venv.set_policy(model.policy)  # as evaluate does: the shield ranks by π
-
-        def act(obs: np.ndarray) -> np.ndarray:
-            actions, _ = model.predict(obs, deterministic=deterministic)
-            return np.asarray(actions)
-
-        return act
+        return ModelActor(model, deterministic)
 
     return make

@@ -78,6 +78,7 @@ class ServingNetwork(nn.Module):
     moves: torch.Tensor
     units: torch.Tensor
     hinges: torch.Tensor
+    others: torch.Tensor
 
     def __init__(
         self,
@@ -103,7 +104,11 @@ class ServingNetwork(nn.Module):
         self.register_buffer("self_inf", torch.diag(torch.full((r,), float("inf"))))
         self.register_buffer("moves", torch.tensor(DIRECTIONS * o.step_length, dtype=torch.float32))
         self.register_buffer("units", torch.tensor(DIRECTIONS, dtype=torch.float32))
+        # Kept for the saved models' state (the forward pass uses the constants HINGES).
         self.register_buffer("hinges", torch.tensor(HINGES, dtype=torch.float32))
+        # Row i: the robots other than i (not saved: models saved before it still load).
+        others = [[j for j in range(r) if j != i] for i in range(r)]
+        self.register_buffer("others", torch.tensor(others, dtype=torch.long), persistent=False)
         self.scorer = _mlp([6, hidden, 1])
         # Repulsion: a learned mix of hinges relu(c − clearance/safety) at a few clearances
         # c — cheap (no MLP over the R·8·R pairs) and zero at initialisation, so avoidance
@@ -119,7 +124,7 @@ class ServingNetwork(nn.Module):
         pos = obs[:, : 2 * r].reshape(-1, r, 2)
         open_ = obs[:, 2 * r : 2 * r + s] > 0.5
         rel = self.targets - pos[:, :, None]  # (B, R, T, 2), T = S + R targets
-        dist = rel.norm(dim=-1)  # (B, R, T)
+        dist = torch.hypot(rel[..., 0], rel[..., 1])  # (B, R, T); norm over 2 is slower
         return {"pos": pos, "open": open_, "rel": rel, "dist": dist}
 
     def forward_actor(self, obs: torch.Tensor) -> torch.Tensor:
@@ -138,36 +143,55 @@ class ServingNetwork(nn.Module):
     def _actor(self, g: dict[str, torch.Tensor]) -> torch.Tensor:
         pos, open_, rel, dist = g["pos"], g["open"], g["rel"], g["dist"]
         b, r, t = dist.shape
-        others = dist[:, None] + self.self_inf[None, :, :, None]  # (B, R, R, T)
-        # Other robots matter for the seats; a robot's wait target is its own.
-        seat = 1.0 - self.is_home
-        other_min = others.amin(dim=2) * seat
-        closer = (others < dist[:, :, None]).sum(dim=2) * seat  # the diagonal never counts
-        n_open = open_.sum(dim=1).float() / self.n_seats
-        features = torch.stack(
-            [
-                dist / self.floor,
-                other_min / self.floor,
-                (dist - other_min) / self.floor,
-                closer / max(r - 1, 1),
-                self.is_home.expand(b, r, t),
-                n_open[:, None, None].expand(b, r, t),
-            ],
-            dim=-1,
-        )
-        scores = self.scorer(features)[..., 0]  # (B, R, T)
+        # Only the allowed targets are scored — the open seats and the robot's own start
+        # point, a few of the T per robot; the others get -1e9 (zero attention) either way.
+        # The features are gathered for those rows alone: ``allowed`` flattened, ``idx`` the
+        # rows, ``robot``/``target`` their indices (the same numbers as scoring every target
+        # and masking, at a fifth of the work).
         allowed = torch.cat(
             [open_[:, None].expand(b, r, self.n_seats), self.own_home.expand(b, r, r)], 2
         )
-        attention = torch.softmax(scores.masked_fill(~allowed, -1e9), dim=-1)
+        idx = allowed.reshape(-1).nonzero().squeeze(1)
+        row, target = idx // t, idx % t  # row = batch·R + robot
+        batch, robot = row // r, row % r
+        d = dist.reshape(-1)[idx]
+        # Other robots matter for the seats; a robot's wait target is its own.
+        others = dist[batch[:, None], self.others[robot], target[:, None]]  # (rows, R-1)
+        seat = 1.0 - self.is_home[target]
+        other_min = others.amin(dim=1) * seat
+        closer = (others < d[:, None]).sum(dim=1) * seat
+        n_open = open_.sum(dim=1).float()[batch] / self.n_seats
+        features = torch.stack(
+            [
+                d / self.floor,
+                other_min / self.floor,
+                (d - other_min) / self.floor,
+                closer / max(r - 1, 1),
+                self.is_home[target],
+                n_open,
+            ],
+            dim=-1,
+        )
+        hidden = torch.tanh(self.scorer[0](features))
+        # The last layer (16 → 1) as a weighted sum: as a matrix product its backward is a
+        # K = 1 product, several times slower than this elementwise one.
+        out_layer = self.scorer[2]
+        value = (hidden * out_layer.weight[0]).sum(dim=-1) + out_layer.bias[0]
+        scores = dist.new_full((b * r * t,), -1e9).index_put((idx,), value)
+        attention = torch.softmax(scores.reshape(b, r, t), dim=-1)
         unit = rel / dist.clamp_min(1e-3)[..., None]
         heading = torch.einsum("brt,brtc->brc", attention, unit)
         logits = self.log_kappa.exp() * (heading @ self.units.T)  # (B, R, 8)
-        # Clearance of each robot's next position after each move from the other robots.
+        # Clearance of each robot's next position after each move from the other robots,
+        # through the hinges relu(c − clearance/safety), one constant c at a time (a trailing
+        # broadcast over the 4 hinges is the slowest kernel of this network).
+        # The other robots lead the axes, so summing over them is elementwise, not a
+        # reduction over a trailing axis of R-1.
         nxt = (pos[:, :, None] + self.moves).clamp(0.0, self.floor)  # (B, R, 8, 2)
-        gap = (nxt[:, :, :, None] - pos[:, None, None]).norm(dim=-1)  # (B, R, 8, R)
-        gap = gap + self.self_inf[None, :, None, :]
-        hinge = torch.relu(self.hinges - (gap / self.safety)[..., None]).sum(dim=-2)
+        other = pos[:, self.others].permute(2, 0, 1, 3)[..., None, :]  # (R-1, B, R, 1, 2)
+        gap = torch.hypot(nxt[..., 0] - other[..., 0], nxt[..., 1] - other[..., 1])
+        gap = gap / self.safety  # (R-1, B, R, 8)
+        hinge = torch.stack([torch.relu(c - gap).sum(dim=0) for c in HINGES], dim=-1)
         logits = logits - hinge @ self.repulsion
         return logits.reshape(b, -1)
 

@@ -1,0 +1,44 @@
+"""``rollout``: a row-independent actor is asked for the running copies only, same episodes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from ltlsafe.train import TrainConfig
+from ltlsafe.train.evaluate import rollout
+from ltlsafe.train.run import build_venv
+
+
+class RowWise:
+    """Serving's scripted policy applied one row at a time (so each action depends on its own
+    row alone); counts the rows asked."""
+
+    def __init__(self, config: TrainConfig, independent: bool) -> None:
+        self.policy = config.profile.make_policy("heuristic", config.env_options)
+        self.rows_independent = independent
+        self.rows = 0
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        self.rows += len(obs)
+        return np.concatenate([np.asarray(self.policy(row[None])) for row in obs])
+
+
+def _episodes(independent: bool) -> tuple[pd.DataFrame, dict[str, np.ndarray], int]:
+    config = TrainConfig.from_dict({"env": "serving", "n_envs": 4, "batch_size": 64})
+    venv = build_venv(config, num_envs=24, seed=3)
+    actor = RowWise(config, independent)
+    frame, per_episode = rollout(venv, actor, 24)
+    return frame, per_episode, actor.rows
+
+
+def test_asking_for_the_running_copies_only_changes_nothing_but_the_work() -> None:
+    full, full_totals, full_rows = _episodes(independent=False)
+    part, part_totals, part_rows = _episodes(independent=True)
+    pd.testing.assert_frame_equal(full, part)
+    for name, values in full_totals.items():
+        np.testing.assert_array_equal(values, part_totals[name], err_msg=name)
+    lengths = full_totals["length"]
+    assert lengths.min() < lengths.max()  # episodes of different lengths, or nothing to save
+    assert part_rows == int(lengths.sum())  # one row per recorded step
+    assert full_rows == 24 * int(lengths.max())
