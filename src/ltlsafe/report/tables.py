@@ -278,7 +278,8 @@ def steps_table(df: pd.DataFrame, paper_table: dict | None) -> Table:
             row.append(f"{fmt(done['mean'], 3)}, {fmt(finish['mean'])}")
         table.rows.append(row)
     table.note = (
-        "Completed: share of evaluation episodes that served every request. Steps to finish: "
+        "Completed: share of evaluation episodes that completed the mission (every request "
+        "served; the patrol done) before the step limit. Steps to finish: "
         "mean length of the completed episodes only (Monte Carlo, mean over seeds; CI: a "
         "t-interval across seeds, or the run's own with one seed). E[steps]: "
         'R{"steps"}=? [F "done" | "cut"] on the DTMC, over all episodes — a truncated episode '

@@ -79,6 +79,8 @@ class ServingNetwork(nn.Module):
     units: torch.Tensor
     hinges: torch.Tensor
     others: torch.Tensor
+    hinge_levels: torch.Tensor
+    obs_scale: torch.Tensor
 
     def __init__(
         self,
@@ -104,8 +106,17 @@ class ServingNetwork(nn.Module):
         self.register_buffer("self_inf", torch.diag(torch.full((r,), float("inf"))))
         self.register_buffer("moves", torch.tensor(DIRECTIONS * o.step_length, dtype=torch.float32))
         self.register_buffer("units", torch.tensor(DIRECTIONS, dtype=torch.float32))
-        # Kept for the saved models' state (the forward pass uses the constants HINGES).
+        # Kept for the saved models' state (the forward pass reads ``hinge_levels``).
         self.register_buffer("hinges", torch.tensor(HINGES, dtype=torch.float32))
+        # The hinge levels on a leading axis (broadcasting over a trailing axis of 4 is the
+        # slowest kernel of this network); not saved, like ``others``.
+        levels = torch.tensor(HINGES, dtype=torch.float32).reshape(-1, 1, 1, 1, 1)
+        self.register_buffer("hinge_levels", levels, persistent=False)
+        # The value network reads positions in floor units / floor size, flags as they are.
+        scale = np.r_[np.full(2 * r, 1.0 / float(o.floor_size)), np.ones(obs_dim - 2 * r)]
+        self.register_buffer(
+            "obs_scale", torch.tensor(scale, dtype=torch.float32), persistent=False
+        )
         # Row i: the robots other than i (not saved: models saved before it still load).
         others = [[j for j in range(r) if j != i] for i in range(r)]
         self.register_buffer("others", torch.tensor(others, dtype=torch.long), persistent=False)
@@ -172,51 +183,45 @@ class ServingNetwork(nn.Module):
             ],
             dim=-1,
         )
-        hidden = torch.tanh(self.scorer[0](features))
-        # The last layer (16 → 1) as a weighted sum: as a matrix product its backward is a
-        # K = 1 product, several times slower than this elementwise one.
-        out_layer = self.scorer[2]
-        value = (hidden * out_layer.weight[0]).sum(dim=-1) + out_layer.bias[0]
-        scores = dist.new_full((b * r * t,), -1e9).index_put((idx,), value)
+        scores = dist.new_full((b * r * t,), -1e9).index_put((idx,), self.scorer(features)[:, 0])
         attention = torch.softmax(scores.reshape(b, r, t), dim=-1)
         unit = rel / dist.clamp_min(1e-3)[..., None]
         heading = torch.einsum("brt,brtc->brc", attention, unit)
         logits = self.log_kappa.exp() * (heading @ self.units.T)  # (B, R, 8)
         # Clearance of each robot's next position after each move from the other robots,
-        # through the hinges relu(c − clearance/safety), one constant c at a time (a trailing
-        # broadcast over the 4 hinges is the slowest kernel of this network).
+        # through the hinges relu(c − clearance/safety).
         # The other robots lead the axes, so summing over them is elementwise, not a
         # reduction over a trailing axis of R-1.
         nxt = (pos[:, :, None] + self.moves).clamp(0.0, self.floor)  # (B, R, 8, 2)
         other = pos[:, self.others].permute(2, 0, 1, 3)[..., None, :]  # (R-1, B, R, 1, 2)
         gap = torch.hypot(nxt[..., 0] - other[..., 0], nxt[..., 1] - other[..., 1])
         gap = gap / self.safety  # (R-1, B, R, 8)
-        hinge = torch.stack([torch.relu(c - gap).sum(dim=0) for c in HINGES], dim=-1)
-        logits = logits - hinge @ self.repulsion
+        hinge = torch.relu(self.hinge_levels - gap).sum(dim=1)  # (H, B, R, 8)
+        logits = logits - torch.tensordot(self.repulsion, hinge, dims=1)
         return logits.reshape(b, -1)
 
     def _critic(self, obs: torch.Tensor, g: dict[str, torch.Tensor]) -> torch.Tensor:
         s = self.n_seats
         dist, open_ = g["dist"][..., :s], g["open"]
-        # Each robot's nearest open request, and the summed gap of the open requests to
-        # their nearest robot (the shaping potential, which the value has to undo).
+        # Each robot's nearest open request (0 when none is open), and the summed gap of the
+        # open requests to their nearest robot (the shaping potential, which the value has
+        # to undo).
         nearest = dist.masked_fill(~open_[:, None], float("inf")).amin(dim=2)  # (B, R)
-        some = torch.isfinite(nearest)
-        nearest = torch.where(some, nearest, torch.zeros_like(nearest))
-        seat_gap = dist.amin(dim=1) * open_  # (B, S)
-        summary = torch.cat(
+        some = open_.any(dim=1, keepdim=True)  # (B, 1)
+        nearest = nearest.masked_fill(~some, 0.0)
+        seat_gap = (dist.amin(dim=1) * open_).sum(dim=1, keepdim=True)  # (B, 1)
+        n_open = open_.sum(dim=1, keepdim=True)
+        inputs = torch.cat(
             [
+                obs * self.obs_scale,
                 nearest / self.floor,
-                some.float(),
-                seat_gap.sum(dim=1, keepdim=True) / self.floor,
-                open_.sum(dim=1, keepdim=True).float() / s,
+                some.expand_as(nearest),
+                seat_gap / self.floor,
+                n_open / s,
             ],
             dim=1,
         )
-        scaled = torch.cat(
-            [obs[:, : 2 * self.n_robots] / self.floor, obs[:, 2 * self.n_robots :]], 1
-        )
-        out: torch.Tensor = torch.tanh(self.value(torch.cat([scaled, summary], dim=1)))
+        out: torch.Tensor = torch.tanh(self.value(inputs))
         return out
 
 
