@@ -13,7 +13,7 @@ from torch import nn
 from ltlsafe.cli import main
 from ltlsafe.envs.serving.core import ServingRobotsCore
 from ltlsafe.envs.serving.options import ServingOptions
-from ltlsafe.envs.serving.policy import ServingNetwork, ServingPolicy
+from ltlsafe.envs.serving.policy import ServingNetwork, ServingPolicy, SharedMultiCategorical
 
 TINY = [
     "total_timesteps=1024",
@@ -149,11 +149,50 @@ def test_shield_ties_reuse_the_rollouts_own_distribution(tmp_path: Path) -> None
     kept = model.policy.last_distribution[1]
     probs = action_probabilities(model.policy, obs)
     assert probs is not None
-    for got, part in zip(probs, kept.distribution):
-        np.testing.assert_array_equal(got, part.probs.numpy())  # the kept one, bit for bit
+    for j, got in enumerate(probs):  # the kept one, bit for bit
+        np.testing.assert_array_equal(got, kept.joint.probs[:, j].numpy())
     other = obs + 0.5  # another observation: computed afresh
     fresh = action_probabilities(model.policy, other)
     with torch.no_grad():
         want = model.policy.get_distribution(model.policy.obs_to_tensor(other)[0])
     for got, part in zip(fresh, want.distribution):
         np.testing.assert_allclose(got, part.probs.numpy(), rtol=1e-6)
+
+
+def test_the_shared_distribution_is_sb3s_multicategorical_batched() -> None:
+    from stable_baselines3.common.distributions import MultiCategoricalDistribution
+
+    torch.manual_seed(0)
+    logits = torch.randn(64, 24) * 3
+    logits[0, :8] = 0.0  # a tie: both take the first of the tied moves
+    actions = torch.randint(0, 8, (64, 3)).float()  # the rollout buffer stores floats
+    ours = SharedMultiCategorical(3, 8).proba_distribution(logits)
+    sb3 = MultiCategoricalDistribution([8, 8, 8]).proba_distribution(logits)
+    torch.testing.assert_close(ours.log_prob(actions), sb3.log_prob(actions))
+    torch.testing.assert_close(ours.entropy(), sb3.entropy())
+    assert torch.equal(ours.mode(), sb3.mode())
+    draws = torch.stack([ours.sample() for _ in range(4000)])  # (4000, 64, 3)
+    assert draws.shape == (4000, 64, 3)
+    # Each sub-action's frequencies follow its own softmax (4000 draws: within 0.05).
+    freq = torch.nn.functional.one_hot(draws[:, 5, 1], 8).float().mean(0)
+    torch.testing.assert_close(freq, torch.softmax(logits[5, 8:16], 0), atol=0.05, rtol=0)
+
+
+def test_the_policy_uses_the_shared_distribution_and_the_shield_reads_it() -> None:
+    from gymnasium import spaces
+
+    from ltlsafe.train.hooks import action_probabilities
+
+    policy = ServingPolicy(
+        spaces.Box(-1, 20, (19,), np.float32), spaces.MultiDiscrete([8, 8, 8]), lambda _: 1e-3
+    )
+    assert isinstance(policy.action_dist, SharedMultiCategorical)
+    obs = ServingRobotsCore(5).reset(seed=1).astype(np.float32)
+    with torch.no_grad():
+        policy(torch.as_tensor(obs))  # the rollout's pass, kept for the shield
+    probs = action_probabilities(policy, obs)
+    assert probs is not None and [p.shape for p in probs] == [(5, 8)] * 3
+    logits = policy.mlp_extractor.forward_actor(torch.as_tensor(obs)).reshape(5, 3, 8)
+    np.testing.assert_allclose(
+        probs[1], torch.softmax(logits[:, 1], -1).detach().numpy(), rtol=1e-5
+    )

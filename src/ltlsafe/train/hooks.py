@@ -42,12 +42,19 @@ def action_probabilities(policy: Any, obs: np.ndarray) -> list[np.ndarray] | Non
         with torch.no_grad():
             obs_t = policy.obs_to_tensor(obs)[0]
             dist = policy.get_distribution(obs_t)
-    parts = getattr(dist, "distribution", None)
-    if not isinstance(parts, (list, tuple)):
-        parts = [parts] if parts is not None and hasattr(parts, "probs") else None
-    if not parts or parts[0].probs.shape[0] != obs.shape[0]:
+    joint = getattr(dist, "joint", None)  # one Categorical over (n, sub-actions, k)
+    if joint is not None and getattr(joint, "probs", None) is not None and joint.probs.ndim == 3:
+        probs = list(np.moveaxis(joint.probs.detach().cpu().numpy(), 1, 0))
+    else:
+        parts = getattr(dist, "distribution", None)
+        if not isinstance(parts, (list, tuple)):
+            parts = [parts] if parts is not None and hasattr(parts, "probs") else None
+        if not parts:
+            return None
+        probs = [p.probs.detach().cpu().numpy() for p in parts]
+    if probs[0].shape[0] != obs.shape[0]:
         return None
-    return [p.probs.detach().cpu().numpy() for p in parts]
+    return probs
 
 
 class ConstraintCallback(BaseCallback):

@@ -41,12 +41,14 @@ from typing import Any
 
 import numpy as np
 import torch
+from stable_baselines3.common.distributions import MultiCategoricalDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
+from torch.distributions import Categorical
 
 from ltlsafe.envs.serving.options import DIRECTIONS, ServingOptions
 
-__all__ = ["ServingNetwork", "ServingPolicy"]
+__all__ = ["ServingNetwork", "ServingPolicy", "SharedMultiCategorical"]
 
 #: Clearances (in safety distances) at which the repulsion's hinges start.
 HINGES = (1.0, 1.5, 2.0, 3.0)
@@ -225,6 +227,69 @@ class ServingNetwork(nn.Module):
         return out
 
 
+class SharedMultiCategorical(MultiCategoricalDistribution):
+    """SB3's ``MultiCategoricalDistribution`` for sub-actions of one size, as one Categorical.
+
+    SB3 builds one ``Categorical`` per sub-action and samples, scores and sums them one by
+    one; with every robot choosing among the same 8 moves the logits reshape to ``(B, R, 8)``
+    and one batched ``Categorical`` (:attr:`joint`, batch shape ``(B, R)``) does it all, a
+    third of the distribution's calls on every rollout step and minibatch. The same
+    distribution: independent sub-actions, each a softmax of its logits.
+    :attr:`distribution` stays what SB3 documents, one ``Categorical`` per sub-action
+    (built when read).
+
+    Args:
+        count: Number of sub-actions (robots).
+        size: Choices per sub-action.
+    """
+
+    def __init__(self, count: int, size: int) -> None:
+        self.joint: Categorical | None = None
+        super().__init__([size] * count)
+        self.count, self.size = int(count), int(size)
+
+    @property  # type: ignore[override]
+    def distribution(self) -> list[Categorical] | None:
+        """One ``Categorical`` per sub-action (SB3's ``MultiCategoricalDistribution`` API)."""
+        if self.joint is None:
+            return None
+        logits = self.joint.logits
+        return [Categorical(logits=logits[:, j]) for j in range(self.count)]
+
+    @distribution.setter
+    def distribution(self, value: Any) -> None:
+        if value is not None:  # SB3's constructor sets None; nothing else assigns it
+            raise AttributeError("set the distribution through proba_distribution")
+        self.joint = None
+
+    def proba_distribution(self, action_logits: torch.Tensor) -> SharedMultiCategorical:
+        """Set the distribution from flat logits ``(B, count·size)``."""
+        self.joint = Categorical(logits=action_logits.reshape(-1, self.count, self.size))
+        return self
+
+    def log_prob(self, actions: torch.Tensor) -> torch.Tensor:
+        """Joint log-probability ``(B,)`` of actions ``(B, count)``."""
+        return self._joint.log_prob(actions.reshape(-1, self.count)).sum(dim=1)
+
+    def entropy(self) -> torch.Tensor:
+        """Joint entropy ``(B,)``: the sub-actions' sum."""
+        return self._joint.entropy().sum(dim=1)
+
+    def sample(self) -> torch.Tensor:
+        """Actions ``(B, count)``."""
+        return self._joint.sample()
+
+    def mode(self) -> torch.Tensor:
+        """The most likely action of every sub-action ``(B, count)`` (as SB3: argmax of probs)."""
+        return torch.argmax(self._joint.probs, dim=-1)
+
+    @property
+    def _joint(self) -> Categorical:
+        if self.joint is None:
+            raise RuntimeError("call proba_distribution first")
+        return self.joint
+
+
 class ServingPolicy(ActorCriticPolicy):
     """SB3's ``ActorCriticPolicy`` with :class:`ServingNetwork` as its network.
 
@@ -257,6 +322,9 @@ class ServingPolicy(ActorCriticPolicy):
         super().__init__(observation_space, action_space, lr_schedule, **kwargs)
         # The network's logits are the distribution's: no extra linear layer on top.
         self.action_net = nn.Identity()
+        nvec = [int(n) for n in getattr(action_space, "nvec", [])]
+        if nvec and len(set(nvec)) == 1:  # every robot picks among the same moves
+            self.action_dist = SharedMultiCategorical(len(nvec), nvec[0])
         self.optimizer = self.optimizer_class(  # as ActorCriticPolicy._build makes it
             self.parameters(),
             lr=lr_schedule(1),
