@@ -51,7 +51,7 @@ select:                    # model selection (report/select.py): see docs/report
   safety_metric: collisions   # expected collision steps per episode (DTMC; MC when unverified)
   threshold: 0.5
   reward_metric: reward_mean
-quick:                     # the README's main job: ~1-2 minutes on 2 cores, every output still produced
+quick:                     # the README's main job: ≈ 40 s on 2 cores (BENCHMARKS.md), every output still produced
   seeds: [0]                 # one seed (claims are then indicative only)
   scale: {total_timesteps: 0.5}   # 20k/30k/40k: greedy policies finish 87-100 % of episodes (BENCHMARKS.md "Learning")
   evaluate: {episodes: 50}
