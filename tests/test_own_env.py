@@ -138,3 +138,18 @@ def test_highway_steps_through_the_constraint_layer() -> None:
         )
     assert cost == crashes  # G !crashed counts one violation per crashed step
     venv.close()
+
+
+def test_the_minigrid_key_keeps_layouts_apart_and_reads_old_tables() -> None:
+    import pandas as pd
+
+    from ltlsafe.envs.examples.minigrid import cell_and_direction
+
+    pose = {"label:agent_x": [1.0, 1.0], "label:agent_y": [2.0, 2.0], "label:agent_dir": [0.0, 0.0]}
+    two_layouts = pd.DataFrame({**pose, "label:gap_x": [3.0, 4.0], "label:gap_y": [2.0, 2.0]})
+    same_layout = pd.DataFrame({**pose, "label:gap_x": [3.0, 3.0], "label:gap_y": [2.0, 2.0]})
+    keys = cell_and_direction(two_layouts)
+    assert keys[0] != keys[1]  # one pose, two layouts: two states
+    assert len(set(cell_and_direction(same_layout))) == 1
+    old = cell_and_direction(pd.DataFrame(pose))  # recorded before the gap labels
+    assert list(old) == [(1 * 64 + 2) * 4 + 0] * 2
