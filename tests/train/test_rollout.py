@@ -42,3 +42,26 @@ def test_asking_for_the_running_copies_only_changes_nothing_but_the_work() -> No
     assert lengths.min() < lengths.max()  # episodes of different lengths, or nothing to save
     assert part_rows == int(lengths.sum())  # one row per recorded step
     assert full_rows == 24 * int(lengths.max())
+
+
+def test_the_spec_verdict_at_the_end_gives_p_spec_satisfied_and_pending() -> None:
+    from ltlsafe.logic.verdict import Verdict
+    from ltlsafe.train.evaluate import summarize
+
+    # A step limit the scripted policy often misses: some episodes are cut with G !collision
+    # still open (pending), the others terminate and satisfy it.
+    config = TrainConfig.from_dict(
+        {"env": "serving", "env_options": {"max_steps": 25}, "n_envs": 4, "batch_size": 64}
+    )
+    venv = build_venv(config, num_envs=40, seed=5)
+    frame, per_episode = rollout(venv, RowWise(config, independent=True), 40)
+    last = frame.groupby("episode").tail(1).set_index("episode").sort_index()
+    violated = per_episode["violated"] > 0
+    terminated = last["terminated"].to_numpy()
+    final = per_episode["final_verdict"]
+    np.testing.assert_array_equal(final == Verdict.SATISFIED, terminated & ~violated)
+    np.testing.assert_array_equal(final == Verdict.PENDING, ~terminated & ~violated)
+    assert 0 < (final == Verdict.PENDING).sum() < 40  # both kinds occur
+    summary = summarize(per_episode)
+    assert summary["spec_satisfied_rate"]["successes"] == int((terminated & ~violated).sum())
+    assert summary["spec_pending_rate"]["successes"] == int((~terminated & ~violated).sum())

@@ -50,6 +50,7 @@ _COLUMNS = (
     ("Violations / episode", "violations"),
     ("Violation rate", "violation_rate"),
     ("Completion rate", "completion_rate"),
+    ("P(spec), MC", "spec_satisfied_rate"),
     ("Steps", "steps"),
     ("P(no violation), DTMC", "no_violation"),
     ("Interventions / episode", "interventions"),
@@ -71,7 +72,7 @@ def _arm(df: pd.DataFrame) -> pd.Series:
 
 def _value(row: pd.Series, quantity: str) -> float:
     """One run's quantity: rates as recorded, DTMC values of the trajectory chain, else MC."""
-    if quantity in ("violation_rate", "completion_rate"):
+    if quantity in ("violation_rate", "completion_rate", "spec_satisfied_rate"):
         return _number(row.get(quantity))
     if quantity == "no_violation":
         for backend in ("storm", "builtin", "prism"):
@@ -110,7 +111,9 @@ def outcome_table(df: pd.DataFrame) -> Table:
             "Mean over the mode's runs (seeds × configs) with a 95 % Student-t interval over "
             "the runs; each run's value is the mean over its evaluation episodes (violations: "
             "newly counted violations of the spec per episode; violation rate: episodes whose "
-            'monitor reported a violation). P(no violation) is P=? [G !"violated"] on each '
+            "monitor reported a violation; P(spec): episodes whose trace satisfies the spec "
+            "by the monitor's end-of-episode verdict, an episode cut with an open obligation "
+            'counting as not satisfied). P(no violation) is P=? [G !"violated"] on each '
             "run's trajectory DTMC."
         ),
     )

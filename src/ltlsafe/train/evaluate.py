@@ -201,7 +201,8 @@ def rollout(
     Returns:
         The rows (the trajectory schema, episode-major) and per-episode arrays: ``reward``,
         ``env_reward``, ``length``, ``cost``, ``interventions``, ``failures``,
-        ``completed``, ``violated`` and each of ``sums``.
+        ``completed``, ``violated``, ``final_verdict`` (the monitor's end verdict, a
+        :class:`~ltlsafe.logic.verdict.Verdict` value) and each of ``sums``.
     """
     import pandas as pd
 
@@ -211,6 +212,9 @@ def rollout(
     t = np.zeros(n, dtype=np.int64)
     chunks: list[dict[str, np.ndarray]] = []
     per_episode = {name: np.zeros(n) for name in (*_TOTALS.values(), "completed", "violated")}
+    # The monitor's end-of-episode verdict (LTLf acceptance when the episode terminated,
+    # the online verdict when it was cut), PENDING until the episode ends.
+    per_episode["final_verdict"] = np.full(n, float(Verdict.PENDING))
     summed = {column: np.zeros(n) for column in sums}
     by_row = bool(getattr(actor, "rows_independent", False))
     actions: np.ndarray | None = None
@@ -238,6 +242,8 @@ def rollout(
             per_episode[name][record.episodes["index"][ended]] = record.episodes[field][ended]
         done = record.done & active
         per_episode["completed"][done] = record.terminated[done]
+        if record.final_verdict is not None:
+            per_episode["final_verdict"][done] = np.asarray(record.final_verdict)[done]
         t[idx] += 1
         active &= ~done
     columns = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
@@ -314,6 +320,12 @@ def summarize(
         "completion_rate": describe_rate(int(completed.sum()), n),
         "violation_rate": describe_rate(int((per_episode["violated"] > 0).sum()), n),
     }
+    if "final_verdict" in per_episode:
+        # P(spec) on the evaluation sample: episodes whose trace satisfies the spec by the
+        # monitor's end verdict; a cut episode with an open obligation counts as pending.
+        final = per_episode["final_verdict"]
+        summary["spec_satisfied_rate"] = describe_rate(int((final == Verdict.SATISFIED).sum()), n)
+        summary["spec_pending_rate"] = describe_rate(int((final == Verdict.PENDING).sum()), n)
     for name, column in (metrics or {}).items():
         if column in per_episode:
             summary[name] = describe_mean(per_episode[column])
