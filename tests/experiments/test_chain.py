@@ -4,14 +4,12 @@ each gets exactly the run (model, evaluation, verification) it would have traine
 from __future__ import annotations
 
 import csv
-import io
 import json
 import os
 import signal
 import subprocess
 import sys
 import time
-import zipfile
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -36,6 +34,7 @@ from ltlsafe.experiments.pool import _LocalRun
 from ltlsafe.experiments.progress import SweepProgress, fit_cost
 from ltlsafe.experiments.protocol import begin_cell, execute_cell, write_ok
 from ltlsafe.experiments.sweep import DEFAULT_CELL_FN, run_sweep
+from model_files import model_parts
 
 FAKE = "ltlsafe.experiments.fake:fake_cell"
 #: A tiny Nuclear study: 4 × 64 = 256 samples a rollout, the paper's hub and penalty.
@@ -82,20 +81,6 @@ def _dirs(task: Task, root: Path) -> list[str]:
 
 
 # ----------------------------------------------------------------------------- comparisons
-def _model(run: Path) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
-    with zipfile.ZipFile(run / "model.zip") as archive:
-        data = json.loads(archive.read("data"))
-        policy = torch.load(io.BytesIO(archive.read("policy.pth")))
-        optimizer = torch.load(io.BytesIO(archive.read("policy.optimizer.pth")))
-    data.pop("start_time")  # when learn() began: differs between any two runs
-    # SB3 stores a class as its pickle plus a repr of each member, with memory addresses
-    # that differ between processes: the pickle is the saved value.
-    for key, value in data.items():
-        if isinstance(value, dict) and ":serialized:" in value:
-            data[key] = {k: value[k] for k in (":type:", ":serialized:")}
-    return data, policy, optimizer
-
-
 def _untimed(value: Any) -> Any:
     """A JSON value without wall-clock figures and absolute paths (``seconds``, ``run``)."""
     if isinstance(value, dict):
@@ -118,8 +103,8 @@ def _json(path: Path) -> Any:
 
 def assert_same_cell(chained: Path, alone: Path) -> None:
     """Two run directories of one cell agree in everything but timings."""
-    data, policy, optimizer = _model(chained)
-    data_a, policy_a, optimizer_a = _model(alone)
+    data, policy, optimizer = model_parts(chained)
+    data_a, policy_a, optimizer_a = model_parts(alone)
     assert data == data_a
     assert (
         all(torch.equal(policy[k], policy_a[k]) for k in policy_a)
@@ -240,7 +225,7 @@ def test_a_retried_chain_trains_only_for_its_unfinished_members(tmp_path: Path) 
     (task,) = plan_tasks(spec.cells, chain=True)
     dirs = _dirs(task, tmp_path)
     execute_chain([c.to_dict() for c in task.cells], dirs)
-    before = {d: _model(Path(d)) for d in dirs}
+    before = {d: model_parts(Path(d)) for d in dirs}
     kept = Path(dirs[-1]) / "result.json"
     stamp = kept.stat().st_mtime_ns
     for d in dirs[:2]:  # as a worker killed after finishing the longest member leaves them
@@ -253,7 +238,7 @@ def test_a_retried_chain_trains_only_for_its_unfinished_members(tmp_path: Path) 
         c.run_id for c in task.cells[:2]
     ]
     for d in dirs:
-        data, policy, _ = _model(Path(d))
+        data, policy, _ = model_parts(Path(d))
         assert data == before[d][0] and all(torch.equal(policy[k], before[d][1][k]) for k in policy)
 
 
@@ -371,6 +356,18 @@ def test_chained_and_unchained_sweeps_agree(tmp_path: Path) -> None:
         )
 
 
+def _sweep_process(config: Path, out: Path) -> subprocess.Popen[bytes]:
+    """``ltlsafe sweep`` with one worker in a process group of its own (to signal it)."""
+    args = [sys.executable, "-m", "ltlsafe.cli", "sweep", str(config), "--out", str(out)]
+    return subprocess.Popen(
+        [*args, "--workers", "1", "--no-display"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+        start_new_session=True,
+    )
+
+
 @pytest.mark.slow
 def test_a_sigkilled_chain_resumes_its_unfinished_members(tmp_path: Path) -> None:
     # Each member's 3,000 validation episodes take seconds: the kill lands between members.
@@ -382,14 +379,7 @@ def test_a_sigkilled_chain_resumes_its_unfinished_members(tmp_path: Path) -> Non
     config.write_text(yaml.safe_dump(grid))
     out = tmp_path / "sweep"
     cells = load_sweep(config).cells
-    args = [sys.executable, "-m", "ltlsafe.cli", "sweep", str(config), "--out", str(out)]
-    proc = subprocess.Popen(
-        [*args, "--workers", "1", "--no-display"],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env={**os.environ, "OMP_NUM_THREADS": "1"},
-        start_new_session=True,
-    )
+    proc = _sweep_process(config, out)
     try:
         deadline = time.monotonic() + 300
         while not any((out / "runs" / c.run_id / "DONE").exists() for c in cells):
@@ -436,14 +426,7 @@ def test_ctrl_c_stops_a_chain_with_exit_130_and_a_resume_completes_it(tmp_path: 
     config.write_text(yaml.safe_dump(TINY))
     out = tmp_path / "sweep"
     cells = load_sweep(config).cells
-    args = [sys.executable, "-m", "ltlsafe.cli", "sweep", str(config), "--out", str(out)]
-    proc = subprocess.Popen(
-        [*args, "--workers", "1", "--no-display"],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env={**os.environ, "OMP_NUM_THREADS": "1"},
-        start_new_session=True,
-    )
+    proc = _sweep_process(config, out)
     try:
         deadline = time.monotonic() + 300
         while not all((out / "runs" / c.run_id / "worker.pid").exists() for c in cells):

@@ -8,9 +8,7 @@ checkpoint's four files must be the ones that run writes (timings aside).
 from __future__ import annotations
 
 import csv
-import io
 import json
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +18,7 @@ import torch
 from ltlsafe.errors import ConfigError
 from ltlsafe.train import TrainConfig
 from ltlsafe.train.run import Checkpoint, train
+from model_files import model_parts
 
 BASE = {
     "env": "nuclear",
@@ -38,21 +37,6 @@ TIMING = {"steps_per_s", "time_s"}
 
 def _config(total: int, **changes: Any) -> TrainConfig:
     return TrainConfig.from_dict({**BASE, "total_timesteps": total, **changes})
-
-
-def model_parts(run: Path) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
-    """``model.zip``'s saved attributes (without the start time), policy and optimizer state."""
-    with zipfile.ZipFile(run / "model.zip") as archive:
-        data = json.loads(archive.read("data"))
-        policy = torch.load(io.BytesIO(archive.read("policy.pth")))
-        optimizer = torch.load(io.BytesIO(archive.read("policy.optimizer.pth")))
-    data.pop("start_time")  # when learn() began: differs between any two runs
-    # SB3 stores a class as its pickle plus a repr of each member, with memory addresses
-    # that differ between processes: the pickle is the saved value.
-    for key, value in data.items():
-        if isinstance(value, dict) and ":serialized:" in value:
-            data[key] = {k: value[k] for k in (":type:", ":serialized:")}
-    return data, policy, optimizer
 
 
 def assert_same_run(chained: Path, plain: Path) -> None:

@@ -531,19 +531,16 @@ def _policy(best: dict[str, Any], config: dict[str, Any], env: Any) -> tuple[Any
     model_path = Path(str(chosen.get("model", "")))
     if chosen and model_path.is_file() and not config.get("product_obs"):
         try:
+            from ltlsafe.train.evaluate import ModelActor
             from ltlsafe.train.model_io import load_model
 
-            model = load_model(model_path, env=env)
-            return (
-                lambda o: model.predict(o, deterministic=True)[0]
-            ), f"the selected model {chosen['run_id']}"
+            actor = ModelActor(load_model(model_path, env=env), deterministic=True)
+            return actor, f"the selected model {chosen['run_id']}"
         except Exception:
             pass
-    rng = np.random.default_rng(0)
     space = env.action_space
-    return (
-        lambda o: space.sample() if rng is None else space.sample()
-    ), "a random policy (no trained model to show)"
+    space.seed(0)  # the same GIF every time
+    return (lambda o: space.sample()), "a random policy (no trained model to show)"
 
 
 def _write_image(path: Path, frames: Sequence[np.ndarray]) -> None:
@@ -563,8 +560,14 @@ def build_figures(
     best: dict[str, Any],
     *,
     media: bool = True,
+    paper: bool = True,
 ) -> list[Figure]:
-    """Every figure of the report, in report order; figures without data are left out."""
+    """Every figure of the report, in report order; figures without data are left out.
+
+    ``paper=False`` (an experiment that is not the paper's) leaves out the paper's figures
+    (steps vs collisions, the bubble chart, the heatmaps): the environment picture and GIF,
+    reward per episode, learning curves and the Pareto front remain.
+    """
     root = Path(sweep_dir)
     out = root / "figures"
     out.mkdir(parents=True, exist_ok=True)
@@ -572,9 +575,10 @@ def build_figures(
     if media:
         figures += environment_media(experiment, root, out, best)
     figures.append(reward_episodes(df, root, out))
-    figures.append(steps_collisions(df, experiment, out))
-    figures.append(bubble(df, experiment, out))
-    figures += heatmaps(df, experiment, out)
+    if paper:
+        figures.append(steps_collisions(df, experiment, out))
+        figures.append(bubble(df, experiment, out))
+        figures += heatmaps(df, experiment, out)
     figures.append(learning_curves(df, root, out))
     figures.append(pareto(selection_table, best, out))
     return [f for f in figures if f is not None]

@@ -11,29 +11,20 @@ study, highway-env, …) gets instead
 * :func:`mode_claims` — "mode X violates the spec less than mode none", for every mode X
   the sweep trained beside ``none``, decided by the stratified permutation test of
   :mod:`ltlsafe.report.statistics` (mode labels permuted within each config);
-* the generic figures (:func:`generic_figures`): the environment picture and an episode GIF
-  when the environment renders ``rgb_array``, evaluation reward per episode, learning
-  curves and the Pareto front.
+* the generic figures are :func:`ltlsafe.report.figures.build_figures` with ``paper=False``:
+  the environment picture and an episode GIF when the environment renders ``rgb_array``,
+  evaluation reward per episode, learning curves and the Pareto front.
 """
 
 from __future__ import annotations
 
 import math
-import os
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from ltlsafe.report.claims import FULL_SEEDS, Claim
-from ltlsafe.report.figures import (
-    Figure,
-    environment_media,
-    learning_curves,
-    pareto,
-    reward_episodes,
-)
 from ltlsafe.report.results import metric
 from ltlsafe.report.statistics import stratified_permutation
 from ltlsafe.report.tables import Table, configs, fmt, fmt_ci, modes
@@ -175,25 +166,3 @@ def mode_claims(df: pd.DataFrame, quantity: str = "violations") -> list[Claim]:
             )
         )
     return claims
-
-
-def generic_figures(
-    df: pd.DataFrame,
-    experiment: str,
-    sweep_dir: str | os.PathLike[str],
-    selection_table: pd.DataFrame,
-    best: dict[str, Any],
-    *,
-    media: bool = True,
-) -> list[Figure]:
-    """The figures of a non-paper experiment, in report order; those without data left out."""
-    root = Path(sweep_dir)
-    out = root / "figures"
-    out.mkdir(parents=True, exist_ok=True)
-    figures: list[Figure | None] = []
-    if media:
-        figures += environment_media(experiment, root, out, best)
-    figures.append(reward_episodes(df, root, out))
-    figures.append(learning_curves(df, root, out))
-    figures.append(pareto(selection_table, best, out))
-    return [f for f in figures if f is not None]

@@ -23,7 +23,7 @@ from ltlsafe.atomic import write_json, write_text
 from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.report.claims import FULL_SEEDS, STATUSES, Claim, check_claims, claims_table
 from ltlsafe.report.figures import Figure, build_figures, safety_quantity
-from ltlsafe.report.generic import generic_figures, is_paper, mode_claims, outcome_table
+from ltlsafe.report.generic import is_paper, mode_claims, outcome_table
 from ltlsafe.report.results import collect, damaged_files, write_results_csv
 from ltlsafe.report.select import SelectionRule, candidates, select_best
 from ltlsafe.report.tables import Table, build_tables, fmt, runs_table, tables_markdown
@@ -102,8 +102,11 @@ def build_report(
     )
     verification = verification_tables(root, best)
     write_text(root / "tables.md", tables_markdown([*tables, *verification[1]], df, experiment))
-    draw = build_figures if paper else generic_figures
-    figures = draw(df, experiment, root, selection, best, media=media) if len(df) else []
+    figures = (
+        build_figures(df, experiment, root, selection, best, media=media, paper=paper)
+        if len(df)
+        else []
+    )
     claims = (check_claims(df, experiment) if paper else mode_claims(df)) if len(df) else []
     write_json(root / "claims.json", claims_table(claims))
     page = render_html(

@@ -81,7 +81,6 @@ class ServingNetwork(nn.Module):
     units: torch.Tensor
     hinges: torch.Tensor
     others: torch.Tensor
-    hinge_levels: torch.Tensor
     obs_scale: torch.Tensor
 
     def __init__(
@@ -104,16 +103,12 @@ class ServingNetwork(nn.Module):
         is_home = np.r_[np.zeros(s), np.ones(r)]
         self.register_buffer("is_home", torch.tensor(is_home, dtype=torch.float32))
         self.register_buffer("own_home", torch.eye(r, dtype=torch.bool))
-        # +inf on the diagonal: "the other robots" of robot i exclude i itself.
+        # +inf on the diagonal (no longer read: ``others`` indexes the other robots), kept
+        # because saved models hold it and SB3 loads state dicts strictly.
         self.register_buffer("self_inf", torch.diag(torch.full((r,), float("inf"))))
         self.register_buffer("moves", torch.tensor(DIRECTIONS * o.step_length, dtype=torch.float32))
         self.register_buffer("units", torch.tensor(DIRECTIONS, dtype=torch.float32))
-        # Kept for the saved models' state (the forward pass reads ``hinge_levels``).
         self.register_buffer("hinges", torch.tensor(HINGES, dtype=torch.float32))
-        # The hinge levels on a leading axis (broadcasting over a trailing axis of 4 is the
-        # slowest kernel of this network); not saved, like ``others``.
-        levels = torch.tensor(HINGES, dtype=torch.float32).reshape(-1, 1, 1, 1, 1)
-        self.register_buffer("hinge_levels", levels, persistent=False)
         # The value network reads positions in floor units / floor size, flags as they are.
         scale = np.r_[np.full(2 * r, 1.0 / float(o.floor_size)), np.ones(obs_dim - 2 * r)]
         self.register_buffer(
@@ -198,7 +193,9 @@ class ServingNetwork(nn.Module):
         other = pos[:, self.others].permute(2, 0, 1, 3)[..., None, :]  # (R-1, B, R, 1, 2)
         gap = torch.hypot(nxt[..., 0] - other[..., 0], nxt[..., 1] - other[..., 1])
         gap = gap / self.safety  # (R-1, B, R, 8)
-        hinge = torch.relu(self.hinge_levels - gap).sum(dim=1)  # (H, B, R, 8)
+        # The hinge levels on a leading axis: a trailing broadcast over them is slow.
+        levels = self.hinges.view(-1, 1, 1, 1, 1)
+        hinge = torch.relu(levels - gap).sum(dim=1)  # (H, B, R, 8)
         logits = logits - torch.tensordot(self.repulsion, hinge, dims=1)
         return logits.reshape(b, -1)
 
