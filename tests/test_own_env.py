@@ -145,11 +145,21 @@ def test_the_minigrid_key_keeps_layouts_apart_and_reads_old_tables() -> None:
 
     from ltlsafe.envs.examples.minigrid import cell_and_direction
 
-    pose = {"label:agent_x": [1.0, 1.0], "label:agent_y": [2.0, 2.0], "label:agent_dir": [0.0, 0.0]}
-    two_layouts = pd.DataFrame({**pose, "label:gap_x": [3.0, 4.0], "label:gap_y": [2.0, 2.0]})
-    same_layout = pd.DataFrame({**pose, "label:gap_x": [3.0, 3.0], "label:gap_y": [2.0, 2.0]})
+    # Two episodes of two rows each, the agent at one pose; a row's key is the state the
+    # previous step led to, so each episode's first row gets the start key -1.
+    pose = {
+        "episode": [0, 0, 1, 1],
+        "label:agent_x": [1.0] * 4,
+        "label:agent_y": [2.0] * 4,
+        "label:agent_dir": [0.0] * 4,
+    }
+    two_layouts = pd.DataFrame(
+        {**pose, "label:gap_x": [3.0, 3.0, 4.0, 4.0], "label:gap_y": [2.0] * 4}
+    )
+    same_layout = pd.DataFrame({**pose, "label:gap_x": [3.0] * 4, "label:gap_y": [2.0] * 4})
     keys = cell_and_direction(two_layouts)
-    assert keys[0] != keys[1]  # one pose, two layouts: two states
-    assert len(set(cell_and_direction(same_layout))) == 1
+    assert keys[0] == keys[2] == -1  # episode starts share the start key
+    assert keys[1] != keys[3]  # one pose, two layouts: two states
+    assert len(set(cell_and_direction(same_layout))) == 2  # the start and the one pose
     old = cell_and_direction(pd.DataFrame(pose))  # recorded before the gap labels
-    assert list(old) == [(1 * 64 + 2) * 4 + 0] * 2
+    assert list(old) == [-1, (1 * 64 + 2) * 4 + 0] * 2

@@ -122,7 +122,7 @@ def test_episode_ends_when_the_quota_is_issued_and_served() -> None:
     core.set_state(0, positions=[[1.0, 4.0], [3.5, 3.5], FAR[2]], active=[0, 4])
     assert core.issued[0] == 2
     _, _, terminated, truncated, labels, _ = core.step(np.array([[0, 0, 2]]))
-    assert labels["served"][0] == 2.0 and labels["all_served"][0] and labels["done"][0]
+    assert labels["served"][0] == 2.0 and labels["all_served"][0] and labels["episode_end"][0]
     assert terminated[0] and not truncated[0]
 
 
@@ -353,6 +353,6 @@ def test_predict_labels_exact_for_all_joint_actions_near_seats_and_robots() -> N
     joint = np.stack(np.meshgrid(*[np.arange(8)] * 3, indexing="ij"), -1).reshape(-1, 3)
     labels = core.predict_labels(np.broadcast_to(joint, (2, 512, 3)))
     assert labels["served"][0].max() == 2.0 and labels["collision"][0].any()
-    assert labels["done"][0].all()  # the 200th step ends the episode whatever the action
+    assert labels["episode_end"][0].all()  # the 200th step ends the episode whatever the action
     assert labels["all_served"][1].any() and not labels["all_served"][1].all()
     check_predict_labels(core, candidates=512, rounds=1, seed=0)  # equal to stepping copies

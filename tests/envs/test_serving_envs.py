@@ -44,7 +44,7 @@ def test_single_env_info_and_options() -> None:
         "min_dist",
         "served",
         "all_served",
-        "done",
+        "episode_end",
         "battery_0",
         "battery_1",
         "battery_2",

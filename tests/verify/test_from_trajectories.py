@@ -37,10 +37,13 @@ def test_structure_absorbing_states_initial_and_counts():
     built = build_dtmc_from_trajectories(df, "exact")
     d = built.dtmc
     done, cut = built.done_state, built.cut_state
-    assert d.n_states == built.keys.n_keys + 2
-    assert d.transitions[done, done] == 1.0 and d.transitions[cut, cut] == 1.0
-    assert d.labels["done"].sum() == 1 and d.labels["done"][done]
-    assert d.labels["cut"][cut]
+    k = built.keys.n_keys
+    assert d.n_states == k + built.info["end_states"]
+    ends = np.arange(k, d.n_states)
+    assert (d.transitions[ends, ends] == 1.0).all()  # every end state is absorbing
+    assert d.labels["done"][done] and d.labels["cut"][cut]
+    assert not (d.labels["done"][:k] | d.labels["cut"][:k]).any()
+    assert (d.labels["done"][ends] ^ d.labels["cut"][ends]).all()
     # Counts: one per recorded step; rows normalised.
     assert d.counts is not None and d.counts.sum() == len(df)
     np.testing.assert_allclose(d.transitions.sum(axis=1), 1.0)
@@ -48,26 +51,31 @@ def test_structure_absorbing_states_initial_and_counts():
     first_codes = built.keys.codes[df.index[df["t"] == 0]]
     expected = np.bincount(first_codes, minlength=d.n_states) / built.episodes
     np.testing.assert_allclose(d.initial, expected)
-    # Episode endings: terminated -> done, truncated -> cut.
+    # Episode endings: terminated -> a done state, truncated -> a cut state.
     n_term = int(df["terminated"].sum())
-    assert built.visits[done] == n_term
-    assert built.visits[cut] == built.episodes - n_term
+    assert built.visits[d.labels["done"]].sum() == n_term
+    assert built.visits[d.labels["cut"]].sum() == built.episodes - n_term
     assert 0 < n_term < built.episodes  # the data has both kinds
 
 
 def _reference_counts(df):
-    """A plain dict-loop construction of the transition counts (independent oracle)."""
+    """A plain dict-loop construction of the transition counts (independent oracle): a
+    state is (observation, action, episode start, labels of the step that entered it); an
+    end state is (how the episode ended, labels of its last step)."""
     ids: dict[tuple, int] = {}
-    counts: dict[tuple[int, object], int] = defaultdict(int)
+    counts: dict[tuple[int, tuple], int] = defaultdict(int)
     obs = df[["obs_0", "obs_1", "action_0"]].to_numpy().tolist()
+    labels = list(zip(df["label:collision"], df["label:at_goal"], df["verdict"] == 2, strict=True))
     ep = df["episode"].tolist()
     term = df["terminated"].tolist()
     for i, row in enumerate(obs):
-        s = ids.setdefault(tuple(row), len(ids))
+        start = i == 0 or ep[i - 1] != ep[i]
+        entered = (False,) * 3 if start else labels[i - 1]
+        s = ids.setdefault((*row, start, *entered), len(ids))
         if i + 1 < len(obs) and ep[i + 1] == ep[i]:
-            nxt: object = ids.setdefault(tuple(obs[i + 1]), len(ids))
+            nxt: tuple = (*obs[i + 1], False, *labels[i])
         else:
-            nxt = "done" if term[i] else "cut"
+            nxt = ("done" if term[i] else "cut", *labels[i])
         counts[(s, nxt)] += 1
     return ids, counts
 
@@ -77,9 +85,15 @@ def test_counts_match_a_dict_loop():
     built = build_dtmc_from_trajectories(df, "exact")
     ids, counts = _reference_counts(df)
     assert built.keys.n_keys == len(ids)
-    c = built.dtmc.counts.toarray()
+    d = built.dtmc
+    names = ("collision", "at_goal", "violated")
+    ends = {}
+    for j in range(built.keys.n_keys, d.n_states):
+        how = "done" if d.labels["done"][j] else "cut"
+        ends[(how, *(bool(d.labels[n][j]) for n in names))] = j
+    c = d.counts.toarray()
     for (s, nxt), n in counts.items():
-        j = built.done_state if nxt == "done" else built.cut_state if nxt == "cut" else nxt
+        j = ends[nxt] if nxt[0] in ("done", "cut") else ids[nxt]
         assert c[s, j] == n
     assert c.sum() == sum(counts.values())
 
@@ -138,30 +152,23 @@ def test_coarser_abstraction_changes_probabilities():
     assert p_exact == pytest.approx(no_coll, abs=1e-9)
 
 
-def test_rewards_are_state_means_and_labels_any():
+def test_rewards_are_state_means_and_labels_are_those_entered_with():
     df = _walk(n_episodes=30)
     built = build_dtmc_from_trajectories(df, "grid:100:obs")  # one abstract state
     d = built.dtmc
-    assert built.keys.n_keys == 1
-    assert d.rewards["battery"][0] == pytest.approx(df["battery_used"].mean())
-    assert d.rewards["radiation"][0] == pytest.approx(df["radiation"].mean())
-    assert d.rewards["cost"][0] == pytest.approx(df["cost"].mean())
-    assert d.rewards["steps"][0] == 1.0
-    assert d.rewards["steps"][built.done_state] == 0.0
-    assert d.labels["collision"][0]  # some visit collided
-    assert "at_goal" in d.labels
-    assert d.labels["violated"][0]
-
-
-def test_label_rule_majority_and_all():
-    df = _walk(n_episodes=30)
-    any_ = build_dtmc_from_trajectories(df, "grid:100:obs", label_rule="any").dtmc
-    maj = build_dtmc_from_trajectories(df, "grid:100:obs", label_rule="majority").dtmc
-    assert any_.labels["at_goal"][0] and not maj.labels["at_goal"][0]
-    # collision always uses "any" (a recorded collision cannot be voted away).
-    assert maj.labels["collision"][0]
-    with pytest.raises(LtlsafeError, match="label_rule"):
-        build_dtmc_from_trajectories(df, "exact", label_rule="most")
+    k = built.keys.n_keys
+    assert built.info["abstract_states"] == 1
+    # ... split by the labels of the step that entered it: each state's visits share them.
+    visits = built.visits[:k]
+    for name, column in (("battery", "battery_used"), ("radiation", "radiation")):
+        assert visits @ d.rewards[name][:k] == pytest.approx(df[column].sum())
+        assert (d.rewards[name][k:] == 0).all()
+    assert (d.rewards["steps"][:k] == 1.0).all() and d.rewards["steps"][built.done_state] == 0.0
+    table = built.state_table()
+    for name in ("collision", "at_goal", "violated"):
+        assert np.array_equal(d.labels[name], table[f"entered:{name}"].to_numpy(dtype=bool))
+    # A state entered by a collision step carries the label; the start state does not.
+    assert d.labels["collision"].any() and not d.labels["collision"][d.initial > 0].any()
 
 
 def test_negative_reward_column_is_rejected():

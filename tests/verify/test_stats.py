@@ -10,11 +10,11 @@ import scipy.sparse as sp
 
 from ltlsafe.errors import LtlsafeError
 from ltlsafe.stats import mean_ci, proportion_ci, wilson_interval
-from ltlsafe.testing import SYNTHETIC_EVENTS, SYNTHETIC_REWARDS, synthetic_random_walk
+from ltlsafe.testing import SYNTHETIC_REWARDS, SYNTHETIC_SAFETY_LABELS, synthetic_random_walk
 from ltlsafe.verify import check
 from ltlsafe.verify.from_trajectories import build_dtmc_from_trajectories
-from ltlsafe.verify.intervals import interval_bounds, transition_intervals
-from ltlsafe.verify.monte_carlo import monte_carlo_estimates
+from ltlsafe.verify.intervals import interval_bounds, iteration_budget, transition_intervals
+from ltlsafe.verify.trace_check import observed_estimates
 
 
 def test_wilson_coverage_is_near_nominal():
@@ -60,16 +60,36 @@ def test_proportion_ci_edges_and_errors():
     assert single.value == 3.0 and math.isinf(single.high)
 
 
-def test_monte_carlo_estimates():
+def test_monte_carlo_estimates_come_from_the_property_text():
     df = synthetic_random_walk(100, length=6, max_steps=25, seed=3)
-    est = monte_carlo_estimates(df, horizon=10, rewards=SYNTHETIC_REWARDS, events=SYNTHETIC_EVENTS)
-    lengths = df.groupby("episode").size()
-    assert est["steps"].value == pytest.approx(lengths.mean())
+    props = {
+        "steps": 'R{"steps"}=? [F ("done" | "cut")]',
+        "battery": 'R{"battery"}=? [F ("done" | "cut")]',
+        "no_collision": 'P=? [G !"collision"]',
+        "done": 'P=? [F "done"]',
+        "done_within_k": 'P=? [F<=10 "done"]',
+        "to_done": 'R{"steps"}=? [F "done"]',  # infinite on truncated episodes: no estimate
+        "unknown": 'P=? [F "nope"]',  # does not resolve: no estimate
+    }
+    est = observed_estimates(
+        [df], props, rewards=SYNTHETIC_REWARDS, safety_labels=SYNTHETIC_SAFETY_LABELS
+    )
+    episodes = df.groupby("episode")
+    assert est["steps"].value == pytest.approx(episodes.size().mean())
     assert est["steps"].low < est["steps"].value < est["steps"].high
+    assert est["battery"].value == pytest.approx(episodes["battery_used"].sum().mean())
     assert est["no_collision"].method == "wilson"
-    assert est["done"].value == pytest.approx(df.groupby("episode")["terminated"].any().mean())
-    assert est["done_within_k"].value <= est["done"].value
-    assert {"battery", "radiation", "collisions", "cost", "satisfied"} <= set(est)
+    assert est["no_collision"].value == pytest.approx(
+        (episodes["label:collision"].sum() == 0).mean()
+    )
+    assert est["done"].value == pytest.approx(episodes["terminated"].any().mean())
+    short = (episodes.size() <= 10) & episodes["terminated"].any()
+    assert est["done_within_k"].value == pytest.approx(short.mean())
+    assert "to_done" not in est and "unknown" not in est
+    # Two frames are one sample.
+    halves = [df[df["episode"] < 50], df[df["episode"] >= 50]]
+    split = observed_estimates(halves, props, rewards=SYNTHETIC_REWARDS, safety_labels=())
+    assert split["steps"].value == pytest.approx(est["steps"].value)
 
 
 def test_transition_intervals():
@@ -95,7 +115,9 @@ def test_interval_bounds_bracket_the_point_value_and_shrink_with_data():
         df = synthetic_random_walk(n, length=4, max_steps=20, seed=5)
         d = build_dtmc_from_trajectories(df, "exact").dtmc
         values = check(d, props, backend="builtin")
-        bounds = interval_bounds(d, props)
+        result = interval_bounds(d, props)
+        assert not result.not_converged
+        bounds = result.bounds
         for v, (lo, hi) in zip(values, bounds):
             assert lo - 1e-6 <= v <= hi + 1e-6
         # G is checked by duality: P(G !a) = 1 - P(F a), bounds mirrored.
@@ -120,9 +142,9 @@ def test_initial_distribution_uncertainty_widens_the_bounds():
     d = built.dtmc
     assert d.initial_states.size == 2  # the first action is random: two start states
     props = ['R{"steps"}=? [F ("done" | "cut")]', 'P=? [F<=6 "done"]']
-    known = interval_bounds(d, props)
+    known = interval_bounds(d, props).bounds
     counts = np.rint(d.initial * built.episodes)
-    estimated = interval_bounds(d, props, initial_counts=counts)
+    estimated = interval_bounds(d, props, initial_counts=counts).bounds
     (value_steps, value_p) = check(d, props, backend="builtin")
     for (lo_k, hi_k), (lo_e, hi_e), v in zip(known, estimated, (value_steps, value_p)):
         assert lo_e <= lo_k + 1e-9 and hi_k <= hi_e + 1e-9
@@ -144,3 +166,41 @@ def test_extreme_mix_is_a_fractional_knapsack():
         0.1 * 1 + 0.6 * 5 + 0.3 * 3
     )
     assert _extreme_mix(np.array([1.0, np.inf]), np.array([0.5, 0.1]), np.ones(2), True) == np.inf
+
+
+def _heavy_self_loops(n: int = 60) -> object:
+    """A chain whose states mostly stand still (2000 of 2007 observed steps): the interval
+    model lets nature close the loops, and robust value iteration crawls."""
+    from ltlsafe.verify.dtmc import DTMC
+
+    rows, cols, vals = [], [], []
+    for i in range(n - 2):
+        for j, c in ((i, 2000.0), (i + 1, 3.0), (max(i - 1, 0), 3.0), (n - 1, 1.0)):
+            rows.append(i)
+            cols.append(j)
+            vals.append(c)
+    rows += [n - 2, n - 1]
+    cols += [n - 2, n - 1]
+    vals += [1.0, 1.0]
+    counts = sp.csr_array((np.array(vals), (rows, cols)), shape=(n, n))
+    counts.sum_duplicates()
+    probs = sp.csr_array(counts / counts.sum(axis=1)[:, None])
+    initial = np.zeros(n)
+    initial[0] = 1.0
+    labels = {"goal": np.arange(n) == n - 2, "lava": np.arange(n) == n - 1}
+    return DTMC(probs, initial, labels, counts=counts)
+
+
+def test_interval_iteration_has_a_budget_and_says_when_it_ran_out():
+    d = _heavy_self_loops()
+    props = ['P=? [F "lava"]', 'P=? [G !"lava"]']
+    starved = interval_bounds(d, props, work=1)  # the minimum number of iterations
+    assert starved.iterations == iteration_budget(d.n_transitions, 1) == 1_000
+    assert starved.not_converged == [0, 1]
+    assert all(math.isnan(lo) and math.isnan(hi) for lo, hi in starved.bounds)
+    done = []
+    easy = synthetic_random_walk(40, length=4, max_steps=20, seed=5)
+    chain = build_dtmc_from_trajectories(easy, "exact").dtmc
+    finished = interval_bounds(chain, ['P=? [F "done"]'], progress=done.append)
+    assert finished.not_converged == [] and done == [1]
+    assert 0 <= finished.bounds[0][0] <= finished.bounds[0][1] <= 1

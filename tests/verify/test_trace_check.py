@@ -2,8 +2,8 @@
 
 A trajectory DTMC with one state per recorded row (a user abstraction numbering the rows)
 has exactly the episodes' path distribution, so every property's model-checked value must
-be the mean of its per-episode values; the Monte Carlo estimates of the verifier
-(:mod:`ltlsafe.verify.monte_carlo`) are the same numbers for their quantities.
+be the mean of its per-episode values, and those per-episode values are the sample
+quantities (episode totals, label frequencies) computed here directly from the table.
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ from ltlsafe.train import TrainConfig
 from ltlsafe.train.evaluate import evaluate, write_baseline_config
 from ltlsafe.verify import check
 from ltlsafe.verify.from_trajectories import build_dtmc_from_trajectories
-from ltlsafe.verify.monte_carlo import monte_carlo_estimates
 from ltlsafe.verify.trace_check import episode_values, episodes_of
 
 FORMS = [
@@ -83,16 +82,34 @@ def test_episode_means_are_the_values_of_the_chain_that_restates_them(recorded):
         assert mean == pytest.approx(value, rel=1e-9, abs=1e-12), form
 
 
-def test_episode_values_are_the_monte_carlo_estimates(recorded):
+def test_episode_values_are_the_sample_quantities(recorded):
     env, df = recorded
     profile = get_profile(env)
-    mc = monte_carlo_estimates(df, horizon=30, rewards=profile.rewards, events=profile.mc_events)
     episodes = episodes_of(df, profile.rewards, profile.safety_labels)
-    for prop in profile.properties:
-        if prop.mc is None or prop.mc not in mc:
-            continue
-        mean = float(episode_values(episodes, prop.text(30)).mean())
-        assert mean == pytest.approx(mc[prop.mc].value, rel=1e-12), prop.name
+    by_episode = df.groupby("episode", sort=False)
+    lengths = by_episode.size().to_numpy()
+    terminated = by_episode["terminated"].any().to_numpy()
+    expected = {
+        'R{"steps"}=? [F "done" | "cut"]': lengths,
+        'R{"steps"}=? [C<=12]': np.minimum(lengths, 12),
+        'P=? [F "done"]': terminated,
+        'P=? [F<=25 "done"]': terminated & (lengths <= 25),
+        'P=? [G !"violated"]': ~by_episode["verdict"].apply(lambda v: (v == 2).any()).to_numpy(),
+    }
+    for column in profile.rewards.values():
+        text = f'R{{"{_reward_name(profile, column)}"}}=? [F "done" | "cut"]'
+        expected[text] = by_episode[column].sum().to_numpy().astype(float)
+    for label in profile.safety_labels:
+        expected[f'P=? [F "{label}"]'] = by_episode[f"label:{label}"].any().to_numpy()
+        # A label of step t holds at position t + 1: within k steps = in the first k steps.
+        first_k = df[df["t"] < 7].groupby("episode", sort=False)[f"label:{label}"].any()
+        expected[f'P=? [F<=7 "{label}"]'] = first_k.reindex(by_episode.size().index).to_numpy()
+    for text, values in expected.items():
+        np.testing.assert_allclose(episode_values(episodes, text), values, err_msg=text)
+
+
+def _reward_name(profile, column):
+    return next(name for name, col in profile.rewards.items() if col == column)
 
 
 def test_unreached_reward_target_is_infinite_and_unknown_labels_are_errors(recorded):
@@ -100,7 +117,7 @@ def test_unreached_reward_target_is_infinite_and_unknown_labels_are_errors(recor
     profile = get_profile(env)
     episodes = episodes_of(df, profile.rewards, profile.safety_labels)
     values = episode_values(episodes, 'R{"steps"}=? [F "done"]')
-    truncated = episodes.end["cut"]
+    truncated = episodes.labels["cut"][episodes.starts + episodes.lengths]
     assert np.isinf(values[truncated]).all() and np.isfinite(values[~truncated]).all()
     assert np.array_equal(values[~truncated], episodes.lengths[~truncated])
     from ltlsafe.errors import LabelError

@@ -16,7 +16,7 @@ from ltlsafe.rundir import RunDir, read_json_object
 from ltlsafe.train import TrainConfig
 from ltlsafe.train.evaluate import evaluate, write_baseline_config
 from ltlsafe.verify.pipeline import verify_run
-from ltlsafe.verify.validation import GENERIC_CANDIDATES
+from ltlsafe.verify.validation import COVER_TOLERANCE, GENERIC_CANDIDATES, TIE_TOLERANCE
 
 FRESH = 150
 
@@ -46,12 +46,18 @@ def test_validation_block_shape_and_rule(serving_random):
         assert set(rows) == set(block["observed"]), name
         for prop, row in rows.items():
             assert set(row) == {"predicted", "observed", "ci_low", "ci_high", "covered"}
-            assert row["covered"] == (row["ci_low"] <= row["predicted"] <= row["ci_high"])
+            slack = COVER_TOLERANCE * max(1.0, abs(row["observed"]))
+            inside = row["ci_low"] - slack <= row["predicted"] <= row["ci_high"] + slack
+            assert row["covered"] == inside
             assert row["observed"] == block["observed"][prop]["value"]
     # The best is the lowest score among the chains that do not restate the sample.
-    usable = {k: c["score"] for k, c in block["chains"].items() if c["visited_once_fraction"] < 0.5}
-    assert block["best"] in usable  # ties within 1e-6 go to the finer chain
-    assert round(usable[block["best"]], 6) == round(min(usable.values()), 6)
+    chains = block["chains"]
+    usable = {k: c["score"] for k, c in chains.items() if c["visited_once_fraction"] < 0.5}
+    assert block["best"] in usable
+    low = min(usable.values())
+    assert sorted(block["tied"]) == sorted(k for k, v in usable.items() if v <= low + TIE_TOLERANCE)
+    # Ties go to the finer chain.
+    assert chains[block["best"]]["states"] == max(chains[k]["states"] for k in block["tied"])
     assert block["chains"]["exact"]["restates_sample"]  # continuous observations
     assert "exact" not in usable
 
@@ -85,7 +91,7 @@ def test_degeneracy_is_recorded_and_named_abstractions_work(serving_random, caps
     dtmc = report.trajectory.dtmc
     assert dtmc["recorded_steps"] == dtmc["steps"]
     assert dtmc["visited_once_fraction"] == pytest.approx(
-        dtmc["visited_once"] / (dtmc["states"] - 2)
+        dtmc["visited_once"] / (dtmc["states"] - dtmc["end_states"])
     )
     assert dtmc["restates_sample"] is True
     assert main(["verify", str(run), "--policy", "random", "--abstraction", "cells2",

@@ -7,7 +7,7 @@ built-ins, ``envs/serving/profile.py`` and ``envs/nuclear/profile.py``), which d
 * its names (the config name, ``serving``, and the Gymnasium id) and its batched core;
 * its safety labels and which recorded columns become DTMC reward structures;
 * its default spec and penalty coefficient;
-* its default property set, each property with the key of its Monte Carlo counterpart;
+* its default property set (each property's Monte Carlo estimate comes from its text);
 * the names of its evaluation summary metrics;
 * whether an exact transition model exists, and which option is the step limit.
 
@@ -42,12 +42,10 @@ class DefaultProperty:
         name: Key in ``verify.json`` (``steps``, ``no_collision``, …).
         template: PRISM property text; ``$end`` stands for :data:`EPISODE_END` and ``$horizon``
             for the step limit (``P=? [F<=$horizon "done"]``).
-        mc: Key of the Monte Carlo estimate that measures the same quantity, or ``None``.
     """
 
     name: str
     template: str
-    mc: str | None = None
 
     def text(self, horizon: int) -> str:
         """The property text for step limit ``horizon``."""
@@ -72,8 +70,6 @@ class EnvProfile:
         rewards: DTMC reward structure name → recorded column (``battery`` → ``battery_used``,
             ``collisions`` → ``label:collision``), in addition to ``steps`` and ``cost``.
         properties: The default property set (the run's spec is added by the verifier).
-        mc_events: Monte Carlo key → ``("never" | "ever", column)``: the fraction of episodes
-            in which the Boolean column was never / at some step true.
         summary_metrics: ``eval/summary.json`` metric name → column summed per episode.
         model: ``module:Class`` of the exact transition model (constructed with the
             environment options), or ``None`` when the environment has none.
@@ -107,7 +103,6 @@ class EnvProfile:
     safety_labels: tuple[str, ...] = ()
     rewards: Mapping[str, str] = field(default_factory=dict)
     properties: tuple[DefaultProperty, ...] = ()
-    mc_events: Mapping[str, tuple[str, str]] = field(default_factory=dict)
     summary_metrics: Mapping[str, str] = field(default_factory=dict)
     model: str | None = None
     policy: str | None = None
@@ -118,11 +113,6 @@ class EnvProfile:
     abstractions: Mapping[str, str] = field(default_factory=dict)
     step_bounds: str | None = None
     config_options: tuple[str, ...] = ()
-
-    def __post_init__(self) -> None:
-        for name, (kind, _) in self.mc_events.items():
-            if kind not in ("never", "ever"):
-                raise ConfigError(f"profile {self.name!r}: mc_events[{name!r}] kind {kind!r}")
 
     @property
     def has_model(self) -> bool:
@@ -198,9 +188,9 @@ class EnvProfile:
         """The step limit under the given options."""
         return int((options or {}).get(self.horizon_option, self.default_horizon))
 
-    def default_properties(self, horizon: int) -> list[tuple[str, str, str | None]]:
-        """``(name, text, mc key)`` of each default property for step limit ``horizon``."""
-        return [(p.name, p.text(horizon), p.mc) for p in self.properties]
+    def default_properties(self, horizon: int) -> list[tuple[str, str]]:
+        """``(name, text)`` of each default property for step limit ``horizon``."""
+        return [(p.name, p.text(horizon)) for p in self.properties]
 
 
 def _load(target: str) -> Any:

@@ -1,7 +1,9 @@
 """State abstractions: map every recorded step to an abstract DTMC state (an integer key).
 
-An abstraction turns a trajectory table (one row per step) into one integer key per row;
-rows with equal keys are the same DTMC state. The string forms accepted by
+An abstraction turns a trajectory table (one row per step) into one integer key per row:
+the abstract state the row's step leaves. Rows with equal keys share an abstract state;
+the trajectory DTMC splits each one further by the labels of the step that entered it
+(:mod:`ltlsafe.verify.from_trajectories`). The string forms accepted by
 :func:`parse_abstraction` (and by ``ltlsafe verify --abstraction``):
 
 ``exact``
@@ -16,8 +18,9 @@ rows with equal keys are the same DTMC state. The string forms accepted by
 ``labels`` or ``labels:A,B,…``
     The valuation of the spec's Boolean atoms (the ``label:<atom>`` columns; all Boolean
     label columns when the atoms are not known) × the monitor's automaton state (the
-    ``monitor_*`` columns). Labels and monitor state are recorded *after* the step, so the
-    abstract state of a row describes where that step led.
+    ``monitor_*`` columns) *before* the step: labels and monitor state are recorded after
+    each step, so a row's key is the previous row's (an episode's first row has its own key:
+    no label, monitor state -1).
 
 ``round`` and ``grid`` accept a suffix ``:obs`` (``round:2:obs``, ``grid:1.0@0,1:obs``) that
 drops the action from the key, a further coarsening. ``DIMS`` may hold ranges (``@0-5,9``).
@@ -42,7 +45,7 @@ import numpy as np
 import pandas as pd
 
 from ltlsafe.errors import ConfigError
-from ltlsafe.rundir.trajectories import trajectory_columns
+from ltlsafe.rundir.trajectories import episode_starts, trajectory_columns
 
 #: A user abstraction: the trajectory table → one integer key per row.
 KeyFunction = Callable[[pd.DataFrame], np.ndarray]
@@ -294,6 +297,13 @@ class AbstractKeys:
             )
         return self._representatives
 
+    def refined(
+        self, codes: np.ndarray, first: np.ndarray, extra: dict[str, np.ndarray]
+    ) -> AbstractKeys:
+        """Keys that split these by more per-row columns (``codes``/``first`` over the
+        combined key; ``extra`` the added columns, for the representatives)."""
+        return AbstractKeys(codes, first, {**self._columns, **extra})
+
 
 @dataclass(frozen=True)
 class Abstraction:
@@ -353,10 +363,13 @@ class Abstraction:
                 for c in groups.actions:
                     out[c] = df[c].to_numpy()
         elif self.kind == "labels":
+            # The state before a step is where the previous step led: its labels and monitor
+            # state (an episode's first row: none, and monitor state -1).
+            starts = episode_starts(df)
             for c in self._label_columns(df, groups.labels):
-                out[c] = df[c].to_numpy(dtype=bool)
+                out[c] = _previous(df[c].to_numpy(dtype=bool), starts, False)
             for c in groups.monitor:
-                out[c] = df[c].to_numpy()
+                out[c] = _previous(df[c].to_numpy(), starts, -1)
         else:  # pragma: no cover - parse_abstraction only makes the kinds above
             raise ConfigError(f"unknown abstraction kind {self.kind!r}")
         if not out:
@@ -414,6 +427,14 @@ class Abstraction:
         columns = self.key_columns(df)
         codes, first = factorize_rows(list(columns.values()))
         return AbstractKeys(codes, first, columns)
+
+
+def _previous(values: np.ndarray, starts: np.ndarray, fill: object) -> np.ndarray:
+    """Each row's previous row's value within its episode; ``fill`` on the first rows."""
+    out = np.empty_like(values)
+    out[1:] = values[:-1]
+    out[starts] = fill
+    return out
 
 
 def _parse_suffix(body: str) -> tuple[str, bool]:

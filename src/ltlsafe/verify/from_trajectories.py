@@ -1,30 +1,45 @@
 """Build a DTMC from recorded trajectories under a state abstraction (the paper's step 4).
 
 Every recorded step (row) is mapped to an abstract state by an abstraction
-(:mod:`ltlsafe.verify.abstraction`); the DTMC's transition probabilities are the normalised
-counts of consecutive abstract states. Two absorbing states are appended after the ``K``
-abstract states: ``done`` (index ``K``), entered after an episode's last step when the
-episode *terminated*, and ``cut`` (index ``K + 1``), entered when it was *truncated* (or
-ended without either flag, e.g. an evaluation stopped early). The initial distribution is
-the empirical distribution of the episodes' first states.
+(:mod:`ltlsafe.verify.abstraction`): the state the agent is in *before* the step. The
+DTMC's transition probabilities are the normalised counts of consecutive states.
+
+Labels belong to the state a step *enters*. A step's labels (``label:<name>``, and
+``violated`` from the monitor verdict) are the outcome of the step, which on a stochastic
+environment is random given the state it left: put on the state left, a label seen on one
+visit would mark every visit (one slip into lava marks the bridge). So every DTMC state is
+an abstract state *together with the Boolean labels of the step that entered it*; the
+first state of an episode is entered by no step, carries no label, and is its own state
+(``"init"``, PRISM's label of the initial states, marks exactly these: they are never
+re-entered). All visits of a state then share its labels, and a count chain reproduces
+the sample's label frequencies: a label that ends the episode is reached with exactly the
+fraction of episodes that recorded it, under any abstraction.
+
+An episode's last step enters an absorbing *end state*: ``done`` when the episode
+terminated, ``cut`` when it was truncated (or ended without either flag, e.g. an
+evaluation stopped early), together with that step's labels. States ``0 … K-1`` are the
+non-absorbing states, ``K`` is ``done`` and ``K+1`` is ``cut`` entered without a label, and
+``K+2 …`` are the end states entered with labels. Position ``t`` of a path is the state
+after ``t`` steps; an episode of ``L`` steps reaches its end state at position ``L``
+(``P=? [F<=k "done"]`` is "terminated within ``k`` steps").
 
 Rewards (state rewards, earned when a state is left) are the *mean* of the recorded
-per-step quantity over the visits of the abstract state; absorbing states earn 0:
-``steps`` (1 per abstract state), ``cost`` (the ``cost`` column: monitor violations), and
-the environment's reward structures (its profile's ``rewards``: name → recorded column,
-e.g. ``battery`` → ``battery_used``, ``collisions`` → ``label:collision`` as 0/1).
+per-step quantity over the visits of the state; end states earn 0: ``steps`` (1 per
+state), ``cost`` (the ``cost`` column: monitor violations), and the environment's reward
+structures (its profile's ``rewards``: name → recorded column, e.g. ``battery`` →
+``battery_used``, ``collisions`` → ``label:collision`` as 0/1).
 
 Why the mean: under the empirical chain the expected number of visits to state ``s`` is
 exactly ``N_s / E`` (``N_s`` visits recorded in ``E`` episodes; see
 :func:`build_dtmc_from_trajectories`), so the expected total of a reward equals
 ``Σ_s N_s/E · mean_s = (sum over all steps) / E`` — the sample mean of the episode totals.
 
-Labels: ``done``, ``cut``; every recorded Boolean ``label:<name>`` (by the label rule; a
-*safety* label — the profile's ``safety_labels`` — when *any* of its visits had it, the only
-rule under which ``P=? [G !"collision"]`` cannot hide a recorded collision, and present
-even when never recorded); ``violated`` when the monitor verdict after any visit was
-``VIOLATED``. Numeric labels (``min_dist``, …) are not DTMC labels. Label names that are
-not PRISM identifiers are rewritten (invalid characters → ``_``).
+The chain's own labels are ``done``, ``cut`` and ``violated``; a recorded label of one of
+these names must mean the same (``done`` true exactly on the last step of terminated
+episodes, …) or the build is refused, since a property would otherwise read the chain's
+label where the user meant theirs. Numeric labels (``min_dist``, …) are not DTMC labels.
+Label names that are not PRISM identifiers are rewritten (invalid characters → ``_``); two
+recorded names that rewrite to one are refused.
 
 The whole construction is vectorised: no Python loop per step.
 """
@@ -42,7 +57,7 @@ import numpy as np
 import pandas as pd
 import scipy.sparse as sp
 
-from ltlsafe.errors import LtlsafeError
+from ltlsafe.errors import LabelError, LtlsafeError
 from ltlsafe.logic.monitor import Verdict
 from ltlsafe.rundir.trajectories import (
     TrajectoryColumns,
@@ -50,10 +65,18 @@ from ltlsafe.rundir.trajectories import (
     trajectory_columns,
     validate_trajectories,
 )
-from ltlsafe.verify.abstraction import Abstraction, AbstractKeys, KeyFunction, parse_abstraction
+from ltlsafe.verify.abstraction import (
+    Abstraction,
+    AbstractKeys,
+    KeyFunction,
+    factorize_rows,
+    parse_abstraction,
+)
 from ltlsafe.verify.dtmc import DTMC, PRISM_KEYWORDS
 
-LABEL_RULES = ("any", "majority", "all")
+#: The trajectory chain's own label names (a recorded label may only use one if it means
+#: the same; see :func:`step_labels`).
+CHAIN_LABELS = ("done", "cut", "violated")
 
 
 @dataclass
@@ -61,15 +84,21 @@ class TrajectoryDTMC:
     """A DTMC built from trajectories, with what is needed to read it back.
 
     Attributes:
-        dtmc: the chain; states ``0 … K-1`` are abstract states, ``K`` is ``done``,
-            ``K+1`` is ``cut``.
-        keys: the abstract state of every row and each state's representative key.
+        dtmc: the chain; states ``0 … K-1`` are (abstract state, entering labels) pairs,
+            ``K`` is ``done`` and ``K+1`` is ``cut`` (entered without a label), ``K+2 …``
+            the end states entered with labels.
+        keys: the DTMC state of every row (the state the row's step leaves) and each
+            state's representative key (its abstract key columns, ``start`` and the
+            ``entered:<label>`` columns).
         abstraction: the abstraction used.
         episodes: number of episodes.
         steps: number of recorded steps.
-        visits: (K+2,) visits per state (absorbing states: number of episodes ending there).
+        visits: (n_states,) visits per state (end states: episodes ending there).
         build_seconds: wall time of the construction (abstraction included).
-        info: JSON-ready facts (sizes, timings, label rule).
+        end_labels: ``(n_end, m)`` Boolean labels of each end state (rows in state order
+            from ``K``), over :attr:`label_names`.
+        label_names: the DTMC label names of the recorded Boolean labels (``violated`` last).
+        info: JSON-ready facts (sizes, timings).
     """
 
     dtmc: DTMC
@@ -79,28 +108,36 @@ class TrajectoryDTMC:
     steps: int
     visits: np.ndarray
     build_seconds: float
+    end_labels: np.ndarray = field(default_factory=lambda: np.zeros((2, 0), dtype=bool))
+    label_names: tuple[str, ...] = ()
     info: dict[str, Any] = field(default_factory=dict)
 
     @property
     def done_state(self) -> int:
-        """Index of the absorbing ``done`` state."""
+        """Index of the absorbing ``done`` state entered without a label."""
         return self.keys.n_keys
 
     @property
     def cut_state(self) -> int:
-        """Index of the absorbing ``cut`` state."""
+        """Index of the absorbing ``cut`` state entered without a label."""
         return self.keys.n_keys + 1
 
     def state_table(self) -> pd.DataFrame:
-        """One row per DTMC state: its key columns (first visit), visits and absorbing name.
+        """One row per DTMC state: its key columns (first visit), visits and kind.
 
-        Rows ``K`` and ``K+1`` are ``done`` and ``cut`` (key columns missing there).
+        Rows from ``K`` on are the end states (``done``/``cut``; key columns missing there,
+        their ``entered:<label>`` columns filled).
         """
         reps = self.keys.representatives
-        tail = pd.DataFrame(index=pd.RangeIndex(2))
+        n_end = self.dtmc.n_states - self.keys.n_keys
+        tail = pd.DataFrame(
+            {f"entered:{name}": self.end_labels[:, j] for j, name in enumerate(self.label_names)},
+            index=pd.RangeIndex(n_end),
+        )
         table = pd.concat([reps, tail], ignore_index=True)
         table["visits"] = self.visits
-        table["state"] = ["abstract"] * self.keys.n_keys + ["done", "cut"]
+        ends = np.where(self.dtmc.labels["done"][self.keys.n_keys :], "done", "cut")
+        table["state"] = ["abstract"] * self.keys.n_keys + list(ends)
         return table
 
 
@@ -128,6 +165,81 @@ def renamed_labels(df: pd.DataFrame, groups: TrajectoryColumns) -> dict[str, str
     return out
 
 
+def _chain_label_rows(df: pd.DataFrame, starts: np.ndarray) -> dict[str, np.ndarray]:
+    """Per row, where the chain's own labels hold on the state the row's step enters."""
+    n = len(df)
+    last = np.zeros(n, dtype=bool)
+    last[np.r_[starts[1:] - 1, n - 1]] = True
+    terminated = df["terminated"].to_numpy(dtype=bool) & last
+    return {
+        "done": terminated,
+        "cut": last & ~terminated,
+        "violated": df["verdict"].to_numpy() == Verdict.VIOLATED,
+    }
+
+
+def step_labels(
+    df: pd.DataFrame,
+    groups: TrajectoryColumns,
+    starts: np.ndarray,
+    safety_labels: Sequence[str] = (),
+) -> tuple[tuple[str, ...], np.ndarray]:
+    """The Boolean labels each step produced, under their DTMC names.
+
+    Returns:
+        ``(names, matrix)``: the recorded Boolean labels (renamed to PRISM identifiers),
+        the safety labels that were not recorded (all false), then ``violated`` (the
+        monitor verdict after the step); ``matrix`` is ``(n_rows, len(names))`` bool.
+
+    Raises:
+        LabelError: two recorded labels share a DTMC name, or a recorded label named
+            ``done``, ``cut`` or ``violated`` does not mean what the chain's own label means
+            (``done``: the step ended a terminated episode; ``cut``: it ended a truncated one;
+            ``violated``: the monitor verdict after it is VIOLATED).
+    """
+    own = _chain_label_rows(df, starts)
+    names: list[str] = []
+    columns: list[np.ndarray] = []
+    source: dict[str, str] = {}
+    for column in groups.labels:
+        if df[column].dtype.kind != "b":
+            continue  # numeric signals are not DTMC labels
+        recorded = column[len("label:") :]
+        name = prism_label_name(recorded)
+        if name in source:
+            raise LabelError(
+                f"labels {source[name]!r} and {recorded!r} both become the DTMC label "
+                f"{name!r} (label names must be PRISM identifiers); rename one of them"
+            )
+        source[name] = recorded
+        values = df[column].to_numpy(dtype=bool)
+        if name in own:
+            if np.array_equal(values, own[name]):
+                continue  # the environment's label is the chain's own (Nuclear's done)
+            raise LabelError(
+                f"label {recorded!r} collides with the trajectory DTMC's own label {name!r} "
+                f"({_OWN_MEANING[name]}), and the recorded one differs from it on "
+                f"{int(np.count_nonzero(values != own[name]))} of {len(values)} steps; "
+                f"rename it in the labelling (reserved: {', '.join(CHAIN_LABELS)})"
+            )
+        names.append(name)
+        columns.append(values)
+    for name in safety_labels:
+        if name not in source and name not in own:
+            names.append(name)
+            columns.append(np.zeros(len(df), dtype=bool))
+    names.append("violated")
+    columns.append(own["violated"])
+    return tuple(names), np.column_stack(columns)
+
+
+_OWN_MEANING = {
+    "done": "the step that ends a terminated episode",
+    "cut": "the step that ends a truncated episode",
+    "violated": "the monitor's verdict after the step is VIOLATED",
+}
+
+
 def _state_means(
     codes: np.ndarray, values: np.ndarray, visits: np.ndarray, out: np.ndarray
 ) -> None:
@@ -139,13 +251,15 @@ def _state_means(
     np.divide(sums, visits, out=out)
 
 
-def _state_flags(codes: np.ndarray, flags: np.ndarray, visits: np.ndarray, rule: str) -> np.ndarray:
-    hits = np.bincount(codes[np.asarray(flags, dtype=bool)], minlength=len(visits))
-    if rule == "any":
-        return hits > 0
-    if rule == "all":
-        return (hits == visits) & (visits > 0)
-    return hits * 2 > visits  # majority: strictly more than half of the visits
+def entering_valuation(matrix: np.ndarray, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(start, entered)``: per row, whether it starts an episode, and the labels of the
+    step that entered its state (the previous row's; none on a start row)."""
+    entered = np.zeros_like(matrix)
+    entered[1:] = matrix[:-1]
+    entered[starts] = False
+    start = np.zeros(len(matrix), dtype=bool)
+    start[starts] = True
+    return start, entered
 
 
 def build_dtmc_from_trajectories(
@@ -153,7 +267,6 @@ def build_dtmc_from_trajectories(
     abstraction: str | KeyFunction | Abstraction = "exact",
     *,
     atoms: tuple[str, ...] | None = None,
-    label_rule: str = "any",
     validate: bool = True,
     rewards: Mapping[str, str] | None = None,
     safety_labels: Sequence[str] = (),
@@ -161,33 +274,33 @@ def build_dtmc_from_trajectories(
     """Build the empirical DTMC of ``df`` under ``abstraction``.
 
     The transition matrix is the maximum-likelihood estimate ``P(s, s') = n(s, s') / N_s``
-    from the counts ``n`` of consecutive abstract states (kept as ``dtmc.counts``).
+    from the counts ``n`` of consecutive states (kept as ``dtmc.counts``).
 
     Flow conservation (why expected totals equal sample means, for *any* abstraction): let
     ``N_s`` be the visits to ``s``, ``I_s`` the episodes starting in ``s`` and ``E`` the
-    number of episodes. Every visit has exactly one successor (the next step, or
-    ``done``/``cut``), so ``N_s = Σ_s' n(s, s')``, and every visit is either an episode start
-    or entered from a predecessor, so ``N_s' = I_s' + Σ_s n(s, s')``. Hence ``v_s = N_s / E``
+    number of episodes. Every visit has exactly one successor (the next step, or an end
+    state), so ``N_s = Σ_s' n(s, s')``, and every visit is either an episode start or
+    entered from a predecessor, so ``N_s' = I_s' + Σ_s n(s, s')``. Hence ``v_s = N_s / E``
     solves the expected-visits equation ``v = μ + Pᵀ v`` (``μ = I / E``) on the non-absorbing
-    states; the solution is unique because every state reaches ``done``/``cut`` (its recorded
+    states; the solution is unique because every state reaches an end state (its recorded
     episode does), so absorption is almost sure. Thus ``R{"steps"}=? [F "done" | "cut"]`` is
-    ``Σ_s N_s / E`` = the mean episode length, and likewise for every reward. Abstractions
-    differ in *probabilities* (``P=? [F<=k "done"]``, ``P=? [G !"collision"]``), where merging
-    states creates paths no episode took.
+    ``Σ_s N_s / E`` = the mean episode length, and likewise for every reward. The same
+    argument applied to the end states gives their exact frequencies: ``P=? [F "done"]``,
+    and ``P=? [F "a"]`` for a label ``a`` that ends the episode, are the sample's fractions
+    under every abstraction. Abstractions differ in other probabilities (``P=? [F<=k
+    "done"]``, ``P=? [G !"collision"]`` when collisions do not end the episode), where
+    merging states creates paths no episode took.
 
     Args:
         df: a trajectory table (see :mod:`ltlsafe.rundir.trajectories`).
         abstraction: ``"exact"``, ``"round:D"``, ``"grid:CELL[@DIMS]"``, ``"labels"``, a
             callable ``df -> keys`` or an :class:`Abstraction`.
         atoms: the spec's atoms, for the ``labels`` abstraction.
-        label_rule: when an abstract state carries a recorded label: ``"any"`` visit
-            (default), ``"majority"`` of visits, or ``"all"`` visits. Safety labels and
-            ``violated`` always use ``"any"``.
         validate: check the schema first (skip only for tables already validated).
         rewards: reward structure name → recorded column averaged per state (the
             environment profile's ``rewards``), besides ``steps`` and ``cost``; columns the
             table lacks are skipped.
-        safety_labels: labels that use the ``"any"`` rule and exist even when unrecorded.
+        safety_labels: labels that exist (all false) even when not recorded.
 
     Returns:
         The DTMC and how it was built.
@@ -195,56 +308,59 @@ def build_dtmc_from_trajectories(
     Raises:
         LtlsafeError: the table breaks the schema, is empty, the abstraction does not fit,
             or a reward column has negative values (Storm needs non-negative rewards).
+        LabelError: recorded label names collide (see :func:`step_labels`).
     """
     start_time = time.perf_counter()
-    if label_rule not in LABEL_RULES:
-        raise LtlsafeError(f"label_rule must be one of {LABEL_RULES}, got {label_rule!r}")
     groups = validate_trajectories(df) if validate else trajectory_columns(df)
     if len(df) == 0:
         raise LtlsafeError("cannot build a DTMC from empty trajectories (no rows)")
     abst = parse_abstraction(abstraction, atoms=atoms)
-    keys = abst.keys(df)
-    codes = keys.codes
-    k = keys.n_keys
+    base = abst.keys(df)
     starts = episode_starts(df)
-    terminated_last = df["terminated"].to_numpy(dtype=bool)[np.r_[starts[1:] - 1, len(df) - 1]]
-    transitions, counts, visits = _transitions(codes, k, starts, terminated_last)
+    names, matrix = step_labels(df, groups, starts, tuple(safety_labels))
+    start, entered = entering_valuation(matrix, starts)
+    # One DTMC state per (abstract state, start flag, entering labels): every visit of a
+    # state then has the same labels, and the initial states are never re-entered.
+    codes, first = factorize_rows([base.codes, start, entered])
+    key_columns = {"start": start, **{f"entered:{n}": entered[:, j] for j, n in enumerate(names)}}
+    keys = base.refined(codes, first, key_columns)
+    k = keys.n_keys
+    last = np.r_[starts[1:] - 1, len(df) - 1]
+    terminated_last = df["terminated"].to_numpy(dtype=bool)[last]
+    end_state, end_labels = _end_states(k, terminated_last, matrix[last])
+    transitions, counts, visits = _transitions(codes, k, starts, end_state, len(end_labels))
 
     first_states, first_counts = np.unique(codes[starts], return_counts=True)
-    initial = np.zeros(k + 2)
+    n_states = transitions.shape[0]
+    initial = np.zeros(n_states)
     initial[first_states] = first_counts / len(starts)
     columns = {"cost": "cost", **(rewards or {})}
-    state_rewards = _state_rewards(df, codes, visits, k, columns)
-    labels = _state_labels(df, groups, codes, visits, k, label_rule, tuple(safety_labels))
+    state_rewards = _state_rewards(df, codes, visits, k, n_states, columns)
+    labels = _state_labels(names, entered[first], end_labels, terminated_last, end_state, k)
 
-    # state_keys stay off the DTMC: building 10^6 key records costs more than the chain;
-    # TrajectoryDTMC.state_table() reads states back on demand.
-    # Valid by construction, so the O(nnz) re-validation is skipped (shapes and names are
-    # still checked): the matrix is canonical (sum_duplicates sorts; the self-loops of done
-    # and cut are the only entries of the last two rows); every row is non-empty (each
-    # abstract state was visited, so it has a counted successor) with positive finite
-    # entries counts/visits summing to 1 up to rounding (a row's counts sum to its visits:
-    # every visit has exactly one successor); initial = episode-start counts / episodes;
-    # reward means of non-negative columns with a finite total (checked in _state_rewards)
-    # are finite and non-negative. tests/verify/test_from_trajectories.py runs the full
-    # validation on built chains to keep this honest.
+    # No state_keys (state_table() reads states back on demand), and no O(nnz)
+    # re-validation: valid by construction (see _transitions and _state_rewards; the tests
+    # run the full validation on built chains to keep this honest).
     dtmc = DTMC._from_trusted_parts(transitions, initial, labels, state_rewards, counts=counts)
     seconds = time.perf_counter() - start_time
     info = {
         "abstraction": abst.name,
-        "states": k + 2,
-        "abstract_states": k,
+        "states": n_states,
+        "abstract_states": base.n_keys,
+        "end_states": len(end_labels),
         "transitions": dtmc.n_transitions,
         "episodes": len(starts),
         "steps": len(df),
-        "label_rule": label_rule,
+        "labels": "entered: a state carries the labels of the step that entered it",
         "build_seconds": seconds,
         **degeneracy(visits[:k], len(df)),
     }
     renamed = renamed_labels(df, groups)
     if renamed:
         info["renamed_labels"] = renamed
-    return TrajectoryDTMC(dtmc, keys, abst, len(starts), len(df), visits, seconds, info)
+    return TrajectoryDTMC(
+        dtmc, keys, abst, len(starts), len(df), visits, seconds, end_labels, names, info
+    )
 
 
 #: Above this fraction of states visited once, a chain restates its sample (the report says so).
@@ -253,8 +369,8 @@ RESTATES_SAMPLE_FRACTION = 0.5
 
 def degeneracy(visits: np.ndarray, steps: int) -> dict[str, Any]:
     """How far a trajectory chain generalises: ``recorded_steps``, ``visited_once`` (states
-    seen on one recorded step only), ``visited_once_fraction`` of the abstract states, and
-    ``restates_sample`` (that fraction is over :data:`RESTATES_SAMPLE_FRACTION`).
+    seen on one recorded step only), ``visited_once_fraction`` of the non-absorbing
+    states, and ``restates_sample`` (that fraction is over :data:`RESTATES_SAMPLE_FRACTION`).
 
     A chain whose states are mostly seen once has, from most states, one recorded successor:
     its model-checked values are the sample's own averages, whatever the policy would do on
@@ -270,18 +386,40 @@ def degeneracy(visits: np.ndarray, steps: int) -> dict[str, Any]:
     }
 
 
+def _end_states(
+    k: int, terminated: np.ndarray, last_labels: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(end_state (E,), end_labels (n_end, m))``: each episode's end state, and the labels
+    of every end state (``done`` and ``cut`` entered without a label first, at ``k``, ``k+1``)."""
+    end_state = np.where(terminated, k, k + 1).astype(np.int64)
+    end_labels = np.zeros((2, last_labels.shape[1]), dtype=bool)
+    labelled = last_labels.any(axis=1)
+    if labelled.any():
+        extra, first = factorize_rows([terminated[labelled], last_labels[labelled]])
+        end_state[labelled] = k + 2 + extra
+        rows = np.flatnonzero(labelled)[first]
+        end_labels = np.concatenate([end_labels, last_labels[rows]])
+    return end_state, end_labels
+
+
 def _transitions(
-    codes: np.ndarray, k: int, starts: np.ndarray, terminated_last: np.ndarray
+    codes: np.ndarray, k: int, starts: np.ndarray, end_state: np.ndarray, n_end: int
 ) -> tuple[sp.csr_array, sp.csr_array, np.ndarray]:
-    """``(probabilities, counts, visits)`` over the ``k`` abstract states plus done and cut."""
-    done, cut = k, k + 1
-    n_states = k + 2
+    """``(probabilities, counts, visits)`` over the ``k`` states plus the ``n_end`` end states.
+
+    Valid by construction: the matrix is canonical (sum_duplicates sorts; the self-loops of
+    the end states are the only entries of their rows); every row is non-empty (each
+    non-absorbing state was visited, so it has a counted successor) with positive finite
+    entries counts/visits summing to 1 up to rounding (a row's counts sum to its visits:
+    every visit has exactly one successor).
+    """
+    n_states = k + n_end
     n_rows = len(codes)
     last = np.r_[starts[1:] - 1, n_rows - 1]  # each episode's last row
-    # Successor of each row: the next row's state, or done/cut after an episode's last row.
+    # Successor of each row: the next row's state, or the episode's end state.
     succ = np.empty(n_rows, dtype=np.int64)
     succ[:-1] = codes[1:]
-    succ[last] = np.where(terminated_last, done, cut)
+    succ[last] = end_state
 
     # Transition counts, summed by scipy (COO -> CSR is a counting sort by row, then the
     # few duplicates per row are summed: no Python loop, no global sort).
@@ -291,39 +429,42 @@ def _transitions(
     counts.sum_duplicates()  # also sorts the indices: canonical format
     visits = np.zeros(n_states, dtype=np.float64)
     visits[:k] = np.bincount(codes, minlength=k)
-    visits[done] = float(np.count_nonzero(terminated_last))
-    visits[cut] = float(len(starts) - visits[done])
+    visits[k:] = np.bincount(end_state - k, minlength=n_end)
     # Probabilities = counts / visits (every visit has exactly one counted successor, so a
-    # row's counts sum to its visits); the two empty rows (done, cut) get their self-loops
-    # spliced into the CSR arrays directly (cheaper than a sparse addition).
+    # row's counts sum to its visits); the empty rows of the end states get their
+    # self-loops spliced into the CSR arrays directly (cheaper than a sparse addition).
     degree = np.diff(counts.indptr)
-    data = np.empty(counts.nnz + 2)
-    np.divide(counts.data, np.repeat(visits, degree), out=data[:-2])
-    data[-2:] = 1.0
-    indices = np.empty(counts.nnz + 2, dtype=counts.indices.dtype)
-    indices[:-2] = counts.indices
-    indices[-2:] = (done, cut)
-    indptr = np.r_[counts.indptr[: k + 1], counts.indptr[k] + 1, counts.indptr[k] + 2]
+    data = np.empty(counts.nnz + n_end)
+    np.divide(counts.data, np.repeat(visits, degree), out=data[: counts.nnz])
+    data[counts.nnz :] = 1.0
+    indices = np.empty(counts.nnz + n_end, dtype=counts.indices.dtype)
+    indices[: counts.nnz] = counts.indices
+    indices[counts.nnz :] = np.arange(k, n_states)
+    indptr = np.r_[counts.indptr[: k + 1], counts.indptr[k] + np.arange(1, n_end + 1)]
     transitions = sp.csr_array((data, indices, indptr), shape=(n_states, n_states))
     transitions.has_canonical_format = True  # sorted, unique by construction (see above)
     return transitions, counts, visits
 
 
 def _state_rewards(
-    df: pd.DataFrame, codes: np.ndarray, visits: np.ndarray, k: int, columns: Mapping[str, str]
+    df: pd.DataFrame,
+    codes: np.ndarray,
+    visits: np.ndarray,
+    k: int,
+    n_states: int,
+    columns: Mapping[str, str],
 ) -> dict[str, np.ndarray]:
-    """``steps`` and each recorded column's per-state mean (0 on the absorbing states)."""
+    """``steps`` and each recorded column's per-state mean (0 on the end states)."""
     rewards: dict[str, np.ndarray] = {}
-    steps = np.empty(k + 2)
+    steps = np.zeros(n_states)
     steps[:k] = 1.0
-    steps[k:] = 0.0
     rewards["steps"] = steps
     for name, column in columns.items():
         if column not in df.columns:
             continue
         raw = df[column].to_numpy()
-        # np.empty + explicit zeros for the absorbing states: _state_means fills the rest.
-        r = np.empty(k + 2)
+        # np.empty + explicit zeros for the end states: _state_means fills the rest.
+        r = np.empty(n_states)
         r[k:] = 0.0
         if raw.dtype.kind == "b":
             _state_means(codes, raw, visits[:k], r[:k])
@@ -352,35 +493,24 @@ def _state_rewards(
 
 
 def _state_labels(
-    df: pd.DataFrame,
-    groups: TrajectoryColumns,
-    codes: np.ndarray,
-    visits: np.ndarray,
+    names: Sequence[str],
+    state_entered: np.ndarray,
+    end_labels: np.ndarray,
+    terminated: np.ndarray,
+    end_state: np.ndarray,
     k: int,
-    label_rule: str,
-    safety_labels: tuple[str, ...],
 ) -> dict[str, np.ndarray]:
-    """Recorded Boolean labels per state, ``violated``, ``done``/``cut`` and the safety labels."""
-    n_states = k + 2
-    labels: dict[str, np.ndarray] = {}
-    for column in groups.labels:
-        if df[column].dtype.kind != "b":
-            continue  # numeric signals are not DTMC labels
-        name = prism_label_name(column[len("label:") :])
-        if name in ("done", "cut"):
-            continue  # the absorbing states own these names
-        rule = "any" if name in safety_labels else label_rule
-        mask = np.zeros(n_states, dtype=bool)
-        mask[:k] = _state_flags(codes, df[column].to_numpy(), visits[:k], rule)
-        labels[name] = mask
-    violated = np.zeros(n_states, dtype=bool)
-    verdicts = df["verdict"].to_numpy() == Verdict.VIOLATED
-    violated[:k] = _state_flags(codes, verdicts, visits[:k], "any")
-    labels["violated"] = violated
-    labels["done"] = np.zeros(n_states, dtype=bool)
-    labels["done"][k] = True
-    labels["cut"] = np.zeros(n_states, dtype=bool)
-    labels["cut"][k + 1] = True
-    for name in safety_labels:
-        labels.setdefault(name, np.zeros(n_states, dtype=bool))
+    """Each state's labels: those of the step that entered it; ``done``/``cut`` on the end
+    states (``state_entered``: ``(k, m)`` the entering labels of the non-absorbing states)."""
+    all_labels = np.concatenate([state_entered, end_labels])
+    labels = {name: all_labels[:, j].copy() for j, name in enumerate(names)}
+    n_states = len(all_labels)
+    done = np.zeros(n_states, dtype=bool)
+    done[k] = True
+    done[end_state[terminated]] = True
+    labels["done"] = done
+    cut = np.zeros(n_states, dtype=bool)
+    cut[k:] = True
+    cut &= ~done
+    labels["cut"] = cut
     return labels

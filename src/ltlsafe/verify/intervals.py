@@ -12,13 +12,27 @@ can move within the observed graph, not what unseen transitions could do; and th
 guarantee is not a joint one across all rows. The initial distribution (episode starts) gets
 the same kind of box (``initial_counts``). ``P=? [G ψ]`` is not implemented for interval
 models in Storm 2.0, so it is checked as ``1 - P=? [F !ψ]`` with the resolution mode swapped.
+
+Robust value iteration can converge very slowly: a state with a heavy observed self-loop
+gets an interval that lets nature close the loop almost entirely (a few hundred states of
+a chain where most steps stand still kept it busy for over ten minutes). Every call
+therefore gets an iteration budget (:func:`iteration_budget`: a fixed amount of work,
+spread over the chain's transitions), and Storm's own report that it stopped at the
+budget rather than at its precision is read from its log: such a property gets no bound
+(``nan``) and is named in ``not_converged``, since a bound from an unfinished iteration
+would be too narrow.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import re
-from collections.abc import Sequence
+import sys
+import tempfile
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -80,6 +94,33 @@ def _row_box(counts: np.ndarray, confidence: float) -> tuple[np.ndarray, np.ndar
     return np.maximum(low, 1e-12), high
 
 
+#: Work budget of one robust value iteration: transitions × iterations.
+WORK_BUDGET = 2e8
+#: Fewest iterations any chain gets.
+MIN_ITERATIONS = 1_000
+
+
+def iteration_budget(n_transitions: int, work: float = WORK_BUDGET) -> int:
+    """The iteration cap of one robust value iteration over ``n_transitions`` entries."""
+    return max(MIN_ITERATIONS, int(work // max(1, n_transitions)))
+
+
+@dataclass
+class IntervalBounds:
+    """Min and max of each property over the interval DTMC.
+
+    Attributes:
+        bounds: ``(low, high)`` per property (``inf`` where infinite; ``nan`` where Storm
+            cannot check it on interval models or did not converge).
+        not_converged: indices of the properties whose iteration hit the budget.
+        iterations: the iteration cap each call had.
+    """
+
+    bounds: list[tuple[float, float]]
+    not_converged: list[int] = field(default_factory=list)
+    iterations: int = 0
+
+
 _GLOBALLY = re.compile(r"^\s*P\s*=\s*\?\s*\[\s*G\s*(<=\s*\d+)?\s*(.*?)\s*\]\s*$", re.DOTALL)
 
 
@@ -90,7 +131,9 @@ def interval_bounds(
     confidence: float = 0.95,
     precision: float = 1e-8,
     initial_counts: np.ndarray | None = None,
-) -> list[tuple[float, float]]:
+    work: float = WORK_BUDGET,
+    progress: Callable[[int], None] | None = None,
+) -> IntervalBounds:
     """Min and max of each property over the interval DTMC built from ``dtmc.counts``.
 
     Robust value iteration resolves the uncertainty state by state, so one policy of
@@ -106,10 +149,12 @@ def interval_bounds(
         precision: Storm's convergence precision for robust value iteration.
         initial_counts: ``(n,)`` episodes that started in each state (``dtmc.initial`` ×
             episodes); makes the bounds account for the estimated initial distribution.
+        work: the work budget of one robust value iteration (:func:`iteration_budget`).
+        progress: called with the number of properties done after each one.
 
     Returns:
-        ``(low, high)`` per property (``inf`` where infinite); ``(nan, nan)`` for a property
-        Storm cannot check on interval models (e.g. LTL beyond ``F``/``U``/``G``).
+        The bounds: ``(nan, nan)`` for a property Storm cannot check on interval models
+        (e.g. LTL beyond ``F``/``U``/``G``) or whose iteration did not converge.
 
     Raises:
         LtlsafeError: the DTMC has no transition counts.
@@ -136,15 +181,17 @@ def interval_bounds(
         box = _row_box(starts[support], confidence)
     env = stormpy.Environment()
     env.solver().min_max().precision = stormpy.Rational(precision)
-    # Storm warns on every call that it switches interval models to robust value
-    # iteration (the only method it has for them); that is expected here, so silence it.
-    developer = stormpy.developer
-    level = developer.get_log_level()
-    developer.set_log_level(developer.LogLevel.ERR)
-    try:
-        return _check_intervals(stormpy, model, properties, support, box, env)
-    finally:
-        developer.set_log_level(level)
+    iterations = iteration_budget(dtmc.n_transitions, work)
+    env.solver().min_max().maximal_number_of_iterations = iterations
+    out = IntervalBounds([], [], iterations)
+    for i, text in enumerate(properties):
+        bound, converged = _check_interval(stormpy, model, text, support, box, env)
+        out.bounds.append(bound if converged else (math.nan, math.nan))
+        if not converged:
+            out.not_converged.append(i)
+        if progress is not None:
+            progress(i + 1)
+    return out
 
 
 def _extreme_mix(values: np.ndarray, low: np.ndarray, high: np.ndarray, maximise: bool) -> float:
@@ -168,28 +215,58 @@ def _extreme_mix(values: np.ndarray, low: np.ndarray, high: np.ndarray, maximise
     return float(mass[used] @ values[used])
 
 
-def _check_intervals(
+@contextmanager
+def _storm_log() -> Iterator[Callable[[], str]]:
+    """Storm's log lines of the calls inside, captured from the process's stdout/stderr
+    (Storm writes them from C++, below Python's streams); yields a reader."""
+    import stormpy
+
+    developer = stormpy.developer
+    level = developer.get_log_level()
+    # Warnings are what tell a capped iteration; the expected "switching to robust value
+    # iteration" notice of every interval call is captured with them, so nobody sees it.
+    developer.set_log_level(developer.LogLevel.WARN)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = (os.dup(1), os.dup(2))
+    with tempfile.TemporaryFile() as log:
+        os.dup2(log.fileno(), 1)
+        os.dup2(log.fileno(), 2)
+        try:
+            yield lambda: (log.seek(0), log.read().decode(errors="replace"))[1]
+        finally:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+            developer.set_log_level(level)
+
+
+_NOT_CONVERGED = "did not converge"
+
+
+def _check_interval(
     stormpy: Any,
     model: Any,
-    properties: Sequence[str],
+    text: str,
     support: np.ndarray,
     box: tuple[np.ndarray, np.ndarray],
     env: Any,
-) -> list[tuple[float, float]]:
+) -> tuple[tuple[float, float], bool]:
+    """``((low, high), converged)`` of one property."""
     modes = (
         stormpy.UncertaintyResolutionMode.MINIMIZE,
         stormpy.UncertaintyResolutionMode.MAXIMIZE,
     )
-    out: list[tuple[float, float]] = []
-    for text in properties:
-        formula, negate = text, False
-        m = _GLOBALLY.match(text)
-        if m:
-            bound = m.group(1) or ""
-            formula, negate = f"P=? [F{bound} !({m.group(2)})]", True
+    formula, negate = text, False
+    m = _GLOBALLY.match(text)
+    if m:
+        bound = m.group(1) or ""
+        formula, negate = f"P=? [F{bound} !({m.group(2)})]", True
+    values = []
+    with _storm_log() as read_log:
         try:
             prop = stormpy.parse_properties(formula)[0]
-            values = []
             for maximise, mode in zip((False, True), modes):
                 result = stormpy.model_checking(
                     model, prop, uncertainty_resolution_mode=mode, environment=env
@@ -197,10 +274,9 @@ def _check_intervals(
                 per_state = np.array([float(result.get_value(int(s))) for s in support])
                 values.append(_extreme_mix(per_state, box[0], box[1], maximise))
         except RuntimeError:
-            out.append((math.nan, math.nan))
-            continue
-        lo, hi = min(values), max(values)
-        if negate:
-            lo, hi = 1.0 - hi, 1.0 - lo
-        out.append((lo, hi))
-    return out
+            return (math.nan, math.nan), True
+        converged = _NOT_CONVERGED not in read_log()
+    lo, hi = min(values), max(values)
+    if negate:
+        lo, hi = 1.0 - hi, 1.0 - lo
+    return (lo, hi), converged

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -30,9 +30,10 @@ from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.rundir import RunDir
 from ltlsafe.verify.backends import BACKENDS
 from ltlsafe.verify.export import PM_STATE_LIMIT, write_dtmc_files
-from ltlsafe.verify.properties_default import label_events, spec_label_atoms
+from ltlsafe.verify.properties_default import spec_label_atoms
 from ltlsafe.verify.smc import SmcOptions
 from ltlsafe.verify.summary import format_summary
+from ltlsafe.verify.verify_report import ChainReport, VerifyReport, consistency
 
 __all__ = [
     "BACKEND_CHOICES",
@@ -48,128 +49,6 @@ __all__ = [
 BACKEND_CHOICES = (*BACKENDS, "all")
 #: Largest trajectory DTMC given interval bounds (robust value iteration per property).
 INTERVAL_STATE_LIMIT = 500_000
-
-
-@dataclass
-class ChainReport:
-    """What was built and checked for one DTMC (the trajectory chain or the induced one).
-
-    Attributes:
-        dtmc: Facts about the chain (states, transitions, build seconds, …).
-        values: Backend → property name → value (``inf`` where infinite).
-        check_seconds: Backend → seconds spent checking.
-        interval: Interval bounds ``{"bounds": {name: [low, high]}, "seconds", "method"}`` or
-            ``{"error": reason}`` (trajectory chains only; ``None`` when not computed).
-        skipped: Property name → why it did not resolve on this chain (induced chains).
-        files: The PRISM files written (``None`` until written).
-    """
-
-    dtmc: dict[str, Any]
-    values: dict[str, dict[str, float]]
-    check_seconds: dict[str, float]
-    interval: dict[str, Any] | None = None
-    skipped: dict[str, str] | None = None
-    files: dict[str, Any] | None = None
-
-    def bounds(self) -> dict[str, list[float]]:
-        """Property name → ``[low, high]`` interval bounds (empty when none were computed)."""
-        return dict((self.interval or {}).get("bounds", {}))
-
-    def to_json(self) -> dict[str, Any]:
-        """The chain's block of ``verify.json``."""
-        out: dict[str, Any] = {
-            "dtmc": self.dtmc,
-            "values": self.values,
-            "check_seconds": self.check_seconds,
-        }
-        if self.interval is not None:
-            out["interval"] = self.interval
-        if self.skipped is not None:
-            out["skipped"] = self.skipped
-        if self.files is not None:
-            out["files"] = self.files
-        return out
-
-
-@dataclass
-class VerifyReport:
-    """The verification of one run (the content of ``verify.json``).
-
-    Attributes:
-        run: The run directory.
-        env: The environment name (config ``env``).
-        spec: The run's LTL spec.
-        abstraction: The abstraction of the trajectory DTMC.
-        backends: The model checkers used.
-        horizon: The step limit (the ``k`` of bounded properties).
-        confidence: Level of every interval.
-        properties: Name → PRISM text of every checked property, in order.
-        skipped: Name → why a property did not resolve on the trajectory DTMC.
-        results: Name → ``{"text", "mc", "trajectory": {backend: value, "interval"},
-            "induced": {backend: value}}`` (``induced`` only when built).
-        monte_carlo: Estimate name → ``{value, low, high, n, method, confidence}``.
-        trajectory: The trajectory chain.
-        induced: The exact induced chain, or ``None``.
-        timings: ``read_seconds`` and ``total_seconds``.
-        ltlsafe_version: The package version that verified.
-        solvers: Backend → its precision settings (PRISM's flags, Storm's and builtin's
-            stopping rules).
-        validation: The abstractions scored on fresh episodes (``--validate N``:
-            :func:`ltlsafe.verify.validation.validate_abstractions`), or ``None``.
-        smc: Statistical model checking on fresh episodes (``--smc``:
-            :func:`ltlsafe.verify.smc.run_smc`), or ``None``.
-    """
-
-    run: str
-    env: str
-    spec: str | None
-    abstraction: str
-    backends: list[str]
-    horizon: int
-    confidence: float
-    properties: dict[str, str]
-    skipped: dict[str, str]
-    results: dict[str, dict[str, Any]]
-    monte_carlo: dict[str, dict[str, Any]]
-    trajectory: ChainReport
-    induced: ChainReport | None = None
-    timings: dict[str, float] = field(default_factory=dict)
-    ltlsafe_version: str = ""
-    solvers: dict[str, dict[str, Any]] = field(default_factory=dict)
-    validation: dict[str, Any] | None = None
-    smc: dict[str, Any] | None = None
-
-    @classmethod
-    def from_json(cls, data: Mapping[str, Any]) -> VerifyReport:
-        """The report of a ``verify.json`` document read back (:func:`ltlsafe.rundir.read_json_object`)."""
-        fields = dict(data)
-        fields["trajectory"] = ChainReport(**fields["trajectory"])
-        if fields.get("induced") is not None:
-            fields["induced"] = ChainReport(**fields["induced"])
-        return cls(**fields)
-
-    def to_json(self) -> dict[str, Any]:
-        """The ``verify.json`` document (infinite values stay floats; the writer encodes them)."""
-        return {
-            "run": self.run,
-            "env": self.env,
-            "spec": self.spec,
-            "abstraction": self.abstraction,
-            "backends": self.backends,
-            "horizon": self.horizon,
-            "confidence": self.confidence,
-            "properties": self.properties,
-            "skipped": self.skipped,
-            "results": self.results,
-            "monte_carlo": self.monte_carlo,
-            "trajectory": self.trajectory.to_json(),
-            "induced": None if self.induced is None else self.induced.to_json(),
-            "timings": self.timings,
-            "ltlsafe_version": self.ltlsafe_version,
-            "solvers": self.solvers,
-            "validation": self.validation,
-            "smc": self.smc,
-        }
 
 
 @dataclass(frozen=True)
@@ -235,12 +114,12 @@ def verify_run(
     abstraction = abstraction or str(facts.config.get("abstraction") or "exact")
     read_seconds = time.perf_counter() - t_start
     names = resolve_backends(backends)
-    props, mc_keys = _properties(facts, properties)
+    props = _properties(facts, properties)
     built, trajectory, skipped = _trajectory_chain(facts, abstraction, names, props)
     checked = {k: v for k, v in props.items() if k not in skipped}
     if intervals:
         trajectory.interval = _interval_block(built, checked, confidence, facts.horizon)
-    mc = _monte_carlo(facts, confidence)
+    mc = _monte_carlo(facts, checked, confidence)
     induced_report, induced_dtmc = None, None
     if induced:
         induced_dtmc, induced_report = _induced_chain(facts, deterministic, checked, names)
@@ -254,8 +133,9 @@ def verify_run(
         confidence=confidence,
         properties=checked,
         skipped=skipped,
-        results=_results(checked, mc_keys, mc, trajectory, induced_report),
+        results=_results(checked, mc, trajectory, induced_report),
         monte_carlo={k: v.to_dict() for k, v in mc.items()},
+        consistency=consistency(trajectory.values, mc, names[0]),
         trajectory=trajectory,
         induced=induced_report,
         timings={"read_seconds": read_seconds},
@@ -272,6 +152,7 @@ def verify_run(
         trajectory.files = write_dtmc_files(built.dtmc, dtmc_dir / "trajectory", checked)
         if induced_report is not None and induced_dtmc is not None:
             induced_report.files = write_dtmc_files(induced_dtmc, dtmc_dir / "induced", checked)
+        _remove_stale_files(dtmc_dir, [trajectory.files, (induced_report or trajectory).files])
     report.timings["total_seconds"] = time.perf_counter() - t_start
     if write:
         atomic.write_json(facts.run.verify, report.to_json())
@@ -285,17 +166,35 @@ def solver_settings(backends: Sequence[str]) -> dict[str, dict[str, Any]]:
     return {name: dict(getattr(load_backend(name), "SETTINGS", {})) for name in backends}
 
 
-def _monte_carlo(facts: _RunFacts, confidence: float) -> dict[str, Any]:
-    """The Monte Carlo estimates of the recorded episodes (the profile's rewards, events)."""
-    from ltlsafe.verify.monte_carlo import monte_carlo_estimates
+def _safety_labels(facts: _RunFacts) -> tuple[str, ...]:
+    """The labels every chain of the run has (all false when never recorded)."""
+    return tuple((facts.profile.safety_labels if facts.profile else ()) or facts.atoms)
 
-    return monte_carlo_estimates(
-        facts.trajectories,
-        horizon=facts.horizon,
-        confidence=confidence,
+
+def _monte_carlo(facts: _RunFacts, checked: Mapping[str, str], confidence: float) -> dict[str, Any]:
+    """Each checked property's Monte Carlo estimate: its text on every recorded episode."""
+    from ltlsafe.verify.trace_check import observed_estimates
+
+    return observed_estimates(
+        [facts.trajectories],
+        checked,
         rewards=facts.profile.rewards if facts.profile else {},
-        events={**(facts.profile.mc_events if facts.profile else {}), **label_events(facts.atoms)},
+        safety_labels=_safety_labels(facts),
+        confidence=confidence,
     )
+
+
+def _remove_stale_files(dtmc_dir: Path, written: Sequence[Mapping[str, Any] | None]) -> None:
+    """Remove the files of ``dtmc/`` this verification did not write (an earlier
+    ``--induced`` chain, say): the run folder must agree with its verify.json."""
+    keep: set[str] = set()
+    for files in written:
+        files = files or {}
+        keep.update(str(files[k]) for k in ("tra", "lab", "props", "pm") if files.get(k))
+        keep.update(str(name) for name in (files.get("srew") or {}).values())
+    for path in dtmc_dir.iterdir():
+        if path.is_file() and not path.is_symlink() and path.name not in keep:
+            path.unlink()
 
 
 def _named(facts: _RunFacts, abstraction: str) -> str | None:
@@ -384,10 +283,8 @@ def resolve_backends(requested: Sequence[str]) -> list[str]:
     return list(dict.fromkeys(names))
 
 
-def _properties(
-    facts: _RunFacts, extra: Sequence[str]
-) -> tuple[dict[str, str], dict[str, str | None]]:
-    """Name → text of the default properties plus ``extra``, and name → Monte Carlo key."""
+def _properties(facts: _RunFacts, extra: Sequence[str]) -> dict[str, str]:
+    """Name → text of the default properties plus ``extra``."""
     from ltlsafe.verify.properties import parse_property
     from ltlsafe.verify.properties_default import default_properties
 
@@ -395,12 +292,10 @@ def _properties(
         facts.profile, spec=facts.spec, horizon=facts.horizon, atoms=facts.atoms
     )
     props = {p.name: p.text for p in named}
-    mc_keys = {p.name: p.mc for p in named}
     for i, text in enumerate(extra, start=1):
         parse_property(text)  # a user's typo is an error, not a silent skip
         props[f"{_USER_PROPERTY}{i}"] = text
-        mc_keys[f"{_USER_PROPERTY}{i}"] = None
-    return props, mc_keys
+    return props
 
 
 #: Name prefix of the properties given with ``--prop`` (``prop1``, ``prop2``, …).
@@ -466,7 +361,7 @@ def _trajectory_chain(
         atoms=_atoms(facts),
         validate=False,
         rewards=profile.rewards if profile else None,
-        safety_labels=(profile.safety_labels if profile else ()) or facts.atoms,
+        safety_labels=_safety_labels(facts),
     )
     values, seconds, skipped = _check_all(built.dtmc, props, backends)
     return built, ChainReport(built.info, values, seconds), skipped
@@ -490,22 +385,40 @@ def _interval_block(
         return {"error": f"more than {INTERVAL_STATE_LIMIT} states: skipped"}
     probabilities = {k: t for k, t in checked.items() if t.lstrip().startswith("P")}
     t0 = time.perf_counter()
-    try:
-        bounds = interval_bounds(
-            built.dtmc,
-            list(probabilities.values()),
-            confidence=confidence,
-            initial_counts=np.rint(built.dtmc.initial * built.episodes),
-        )
-    except (LtlsafeError, RuntimeError, ImportError) as exc:
-        return {"error": str(exc)}
-    return {
-        "bounds": {k: list(b) for k, b in zip(probabilities, bounds)},
+    from tqdm import tqdm
+
+    # disable=None: a bar on a terminal only (robust value iteration can take a while).
+    with tqdm(total=len(probabilities), desc="interval bounds", leave=False, disable=None) as bar:
+        try:
+            result = interval_bounds(
+                built.dtmc,
+                list(probabilities.values()),
+                confidence=confidence,
+                initial_counts=np.rint(built.dtmc.initial * built.episodes),
+                progress=lambda done: bar.update(done - bar.n),
+            )
+        except (LtlsafeError, RuntimeError, ImportError) as exc:
+            return {"error": str(exc)}
+    names = list(probabilities)
+    out: dict[str, Any] = {
+        "bounds": {
+            k: list(b)
+            for i, (k, b) in enumerate(zip(names, result.bounds))
+            if i not in result.not_converged
+        },
         "seconds": time.perf_counter() - t0,
+        "iterations": result.iterations,
         "method": "per-row Bonferroni-Wilson intervals on observed transitions and "
         "on the initial distribution, Storm robust value iteration (min/max); probabilities "
         "only (an interval model's maximum of an expected total runs away)",
     }
+    if result.not_converged:
+        out["not_converged"] = {
+            names[i]: f"robust value iteration did not converge within {result.iterations} "
+            "iterations (near-closed loops in the interval model): no bound"
+            for i in result.not_converged
+        }
+    return out
 
 
 def _induced_chain(
@@ -563,7 +476,6 @@ def _induced_chain(
 
 def _results(
     checked: Mapping[str, str],
-    mc_keys: Mapping[str, str | None],
     mc: Mapping[str, Any],
     trajectory: ChainReport,
     induced: ChainReport | None,
@@ -572,10 +484,9 @@ def _results(
     results: dict[str, dict[str, Any]] = {}
     bounds = trajectory.bounds()
     for name, text in checked.items():
-        key = mc_keys.get(name)
         entry: dict[str, Any] = {
             "text": text,
-            "mc": mc[key].to_dict() if key and key in mc else None,
+            "mc": mc[name].to_dict() if name in mc else None,
             "trajectory": {b: trajectory.values[b][name] for b in trajectory.values},
         }
         if name in bounds:

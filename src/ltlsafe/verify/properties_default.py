@@ -1,10 +1,9 @@
 """The default properties of a run: its environment's set, or a generic one, plus its spec.
 
-Every default property has a name (the key in ``verify.json``), the PRISM-syntax text the
-checkers take, and the key of the Monte Carlo estimate that measures the same quantity
-from the recorded episodes (:func:`ltlsafe.verify.monte_carlo.monte_carlo_estimates`), if any.
-An environment declares its set in its profile (``EnvProfile.properties``); any other
-environment gets :func:`generic_properties`.
+Every default property has a name (the key in ``verify.json``) and the PRISM-syntax text
+the checkers take. Its Monte Carlo estimate is the same text evaluated on each recorded
+episode (:mod:`ltlsafe.verify.trace_check`). An environment declares its set in its
+profile (``EnvProfile.properties``); any other environment gets :func:`generic_properties`.
 
 ``"done" | "cut"`` is the end of an episode in both kinds of DTMC (trajectory-built chains
 have an absorbing ``cut`` state for truncated episodes; induced chains have an empty
@@ -13,8 +12,12 @@ DTMC they equal the sample means exactly (flow conservation, see
 :func:`ltlsafe.verify.from_trajectories.build_dtmc_from_trajectories`).
 
 The run's LTL spec is added as ``P=? [ to_prism(spec) ]`` (name ``spec``) when it can be
-exported and uses only Boolean atoms (the DTMC labels); its Monte Carlo counterpart is the
-fraction of episodes that the monitor never declared violated.
+exported and uses only Boolean atoms (the DTMC labels). A DTMC path starts in the state
+before the first step, while the monitor reads the labels from the first step on, so where
+the two readings can differ (a step bound, ``X``, or a formula the label-free start state
+decides) the text is rewritten to be read from the first step on: ``"init"`` (the initial
+states, which no step re-enters) satisfies every ``G`` and no target, and bounds grow by one
+(:func:`ltlsafe.verify.start_state.from_start_state`).
 """
 
 from __future__ import annotations
@@ -22,48 +25,50 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from ltlsafe.envs.profile import EPISODE_END as END
 from ltlsafe.envs.profile import EnvProfile
-from ltlsafe.errors import ConfigError
+from ltlsafe.errors import ConfigError, LtlsafeError
+from ltlsafe.verify.properties import (
+    ProbQuery,
+    evaluate_state_formula,
+    labels_of,
+    parse_property,
+)
+from ltlsafe.verify.start_state import from_start_state
 
 
 @dataclass(frozen=True)
 class NamedProperty:
-    """A property with a name and its Monte Carlo counterpart.
+    """A property with a name.
 
     Attributes:
         name: key in results (``steps``, ``no_collision``, …).
         text: PRISM property syntax.
-        mc: key of the matching Monte Carlo estimate, or ``None``.
     """
 
     name: str
     text: str
-    mc: str | None = None
 
 
 def generic_properties(horizon: int = 200) -> list[NamedProperty]:
     """Any environment: expected steps and cost, P(done), P(done ≤ k)."""
     return [
-        NamedProperty("steps", f'R{{"steps"}}=? [F {END}]', "steps"),
-        NamedProperty("cost", f'R{{"cost"}}=? [F {END}]', "cost"),
-        NamedProperty("done", 'P=? [F "done"]', "done"),
-        NamedProperty("done_within_k", f'P=? [F<={int(horizon)} "done"]', "done_within_k"),
+        NamedProperty("steps", f'R{{"steps"}}=? [F {END}]'),
+        NamedProperty("cost", f'R{{"cost"}}=? [F {END}]'),
+        NamedProperty("done", 'P=? [F "done"]'),
+        NamedProperty("done_within_k", f'P=? [F<={int(horizon)} "done"]'),
     ]
 
 
 def label_properties(atoms: tuple[str, ...]) -> list[NamedProperty]:
     """An environment without its own set (a Gymnasium one): ``P=? [F "a"]`` per Boolean
     atom ``a`` of the spec (Monte Carlo: the fraction of episodes in which it ever held),
-    and ``P=? [G !"violated"]``, the chance the monitor never reports a violation (Monte
-    Carlo ``satisfied``), which the checkers answer whatever the spec's shape."""
-    props = [NamedProperty(f"ever_{a}", f'P=? [F "{a}"]', f"ever_{a}") for a in atoms]
-    return [*props, NamedProperty("no_violation", 'P=? [G !"violated"]', "satisfied")]
-
-
-def label_events(atoms: tuple[str, ...]) -> dict[str, tuple[str, str]]:
-    """The Monte Carlo events of :func:`label_properties`: ``ever_a`` ↔ column ``label:a``."""
-    return {f"ever_{a}": ("ever", f"label:{a}") for a in atoms}
+    and ``P=? [G !"violated"]``, the chance the monitor never reports a violation, which
+    the checkers answer whatever the spec's shape."""
+    props = [NamedProperty(f"ever_{a}", f'P=? [F "{a}"]') for a in atoms]
+    return [*props, NamedProperty("no_violation", 'P=? [G !"violated"]')]
 
 
 def spec_label_atoms(profile: EnvProfile | None, spec: str | None, columns: Any) -> tuple[str, ...]:
@@ -71,7 +76,6 @@ def spec_label_atoms(profile: EnvProfile | None, spec: str | None, columns: Any)
     for an environment whose profile declares no property set; ``()`` otherwise."""
     if (profile is not None and profile.properties) or not spec:
         return ()
-    from ltlsafe.errors import LtlsafeError
     from ltlsafe.logic import compile as compile_spec
 
     try:
@@ -89,16 +93,42 @@ def spec_property(spec: str | None) -> NamedProperty | None:
     """
     if not spec:
         return None
-    from ltlsafe.errors import LtlsafeError
     from ltlsafe.logic import parse
     from ltlsafe.logic.export import to_prism
 
     try:
         formula = parse(spec)
-        text = to_prism(formula)
+        text = f"P=? [{_strip_outer_parens(to_prism(formula))}]"
     except LtlsafeError:
         return None
-    return NamedProperty("spec", f"P=? [{_strip_outer_parens(text)}]", "satisfied")
+    return NamedProperty("spec", read_from_first_step(text))
+
+
+def read_from_first_step(text: str) -> str:
+    """``text`` (a ``P=?`` property) rewritten so that a path is read from its first step
+    on, where that can change the value (see the module docstring); ``text`` otherwise,
+    and when it is outside the checkers' subset (it is then skipped as it is)."""
+    try:
+        prop = parse_property(text)
+    except LtlsafeError:
+        return text
+    if not isinstance(prop, ProbQuery):
+        return text
+
+    def at_start(formula: Any) -> bool:  # the formula in a label-free initial state
+        if formula is None:
+            return True
+        names = {n: np.zeros(1, dtype=bool) for n in labels_of(formula)}
+        return bool(evaluate_state_formula(formula, names, np.ones(1))[0])
+
+    decided_at_start = (
+        (prop.op == "G" and not at_start(prop.right))
+        or (prop.op in ("F", "U") and at_start(prop.right))
+        or (prop.op == "U" and not at_start(prop.left))
+    )
+    if prop.bound is None and prop.op != "X" and not decided_at_start:
+        return text
+    return str(from_start_state(prop, start="init", init=None))
 
 
 def _strip_outer_parens(text: str) -> str:

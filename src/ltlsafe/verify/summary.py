@@ -58,13 +58,20 @@ def format_summary(report: Any) -> str:
             "generalising abstractions on fresh episodes"
         )
     for label, renamed in (d.get("renamed_labels") or {}).items():
-        lines.append(f"  label {label!r} is {renamed!r} in the DTMC (a PRISM keyword)")
+        why = "a PRISM keyword" if renamed == f"label_{label}" else "not a PRISM identifier"
+        lines.append(f"  label {label!r} is {renamed!r} in the DTMC ({why})")
+    lines += format_consistency(getattr(report, "consistency", None) or {})
     if report.induced is not None:
         i = report.induced.dtmc
         lines.append(
             f"induced DTMC: {i['states']} states, {i['transitions']} transitions, built in "
             f"{i['build_seconds']:.2f} s"
         )
+    interval = report.trajectory.interval or {}
+    for name, reason in (interval.get("not_converged") or {}).items():
+        lines.append(f"interval of {name}: {reason}")
+    if interval.get("error"):
+        lines.append(f"interval bounds: {interval['error']}")
     for name, reason in report.skipped.items():
         lines.append(f"skipped {name}: {reason}")
     if report.validation:
@@ -72,6 +79,23 @@ def format_summary(report: Any) -> str:
     if report.smc:
         lines += format_smc(report.smc)
     return "\n".join(lines)
+
+
+def format_consistency(block: dict[str, Any]) -> list[str]:
+    """A warning when the trajectory DTMC's values leave the Monte Carlo intervals of the
+    episodes it was built from (empty when they all lie inside)."""
+    outside = block.get("outside") or {}
+    if not outside:
+        return []
+    lines = [
+        f"warning: {len(outside)} of {block.get('checked', len(outside))} values of the "
+        "trajectory DTMC lie outside the Monte Carlo intervals of the episodes it was built "
+        "from; the abstraction merges states that behave differently (try --validate N, or "
+        "a finer --abstraction):"
+    ]
+    for name, v in outside.items():
+        lines.append(f"  {name}: {fmt(v['value'])} not in [{fmt(v['low'])}, {fmt(v['high'])}]")
+    return lines
 
 
 def format_validation(block: dict[str, Any]) -> list[str]:
@@ -109,6 +133,14 @@ def format_validation(block: dict[str, Any]) -> list[str]:
         )
     lines += ["  " + line for line in table(rows)]
     lines.append(f"  best: {block['best']} ({block['rule']}); ✗ = outside the observed CI")
+    stability = block.get("stability") or {}
+    if stability.get("resamples"):
+        tied = [k for k in block.get("tied", []) if k != block["best"]]
+        lines.append(
+            f"  the same pick in {stability['same_pick']:.0%} of {stability['resamples']} "
+            "bootstrap resamples of the fresh episodes"
+            + (f"; tied with it: {', '.join(tied)}" if tied else "")
+        )
     return lines
 
 

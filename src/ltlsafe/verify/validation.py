@@ -16,10 +16,13 @@ the abstractions differ in probabilities (``P=? [G !φ]``, bounded reachability)
 merging states creates paths no recorded episode took.
 
 Score of a candidate: the mean over properties of ``|predicted − observed| / h`` (``h`` the
-interval's half-width), so a score ≤ 1 means "within the interval on average". The
-*validated best* is the lowest score among candidates whose states are visited once in
-at most half the cases (:data:`~ltlsafe.verify.from_trajectories.RESTATES_SAMPLE_FRACTION`);
-``None`` when no candidate generalises.
+interval's half-width, at least :data:`SCORE_FLOOR` of the value's scale), so a score ≤ 1
+means "within the interval on average". The *validated best* is the lowest score among
+candidates whose states are visited once in at most half the cases
+(:data:`~ltlsafe.verify.from_trajectories.RESTATES_SAMPLE_FRACTION`); scores within
+:data:`TIE_TOLERANCE` of it are ties, won by the finer chain; ``None`` when no candidate
+generalises. How stable the pick is: the share of bootstrap resamples of the fresh
+episodes in which the same candidate wins (``stability``).
 """
 
 from __future__ import annotations
@@ -34,14 +37,13 @@ import pandas as pd
 
 from ltlsafe.errors import LtlsafeError
 from ltlsafe.rundir import RunDir
-from ltlsafe.stats import Estimate, mean_ci, proportion_ci
+from ltlsafe.stats import Estimate
 from ltlsafe.verify.fresh import VALIDATION_SEED_OFFSET, RunFacts, default_seed, fresh_batches
 from ltlsafe.verify.from_trajectories import (
     RESTATES_SAMPLE_FRACTION,
     build_dtmc_from_trajectories,
 )
-from ltlsafe.verify.properties import ProbQuery, parse_property
-from ltlsafe.verify.trace_check import episode_values, episodes_of
+from ltlsafe.verify.trace_check import episode_samples, estimate
 
 #: Abstractions every environment is validated with: name → form (verify.abstraction).
 GENERIC_CANDIDATES: dict[str, str] = {
@@ -61,50 +63,114 @@ def candidate_abstractions(named: Mapping[str, str] | None = None) -> dict[str, 
     return {**GENERIC_CANDIDATES, **dict(named or {})}
 
 
-def observed_estimates(
-    frames: Sequence[pd.DataFrame],
-    properties: Mapping[str, str],
-    *,
-    rewards: Mapping[str, str],
-    safety_labels: Sequence[str],
-    confidence: float = 0.95,
-) -> dict[str, Estimate]:
-    """Monte Carlo estimate of each property over the episodes of ``frames``.
+#: A deviation below this fraction of max(1, |observed|) counts as the interval's scale in
+#: the score: a quantity that never varies (battery 22 in every episode) has a zero-width
+#: interval, and a prediction 10^-9 off it must not score 10^4.
+SCORE_FLOOR = 1e-3
+#: A prediction this close to the interval (relative to max(1, |observed|)) is covered: the
+#: model checkers' own precision.
+COVER_TOLERANCE = 1e-6
+#: Scores closer than this to the lowest are ties, which go to the finer chain.
+TIE_TOLERANCE = 0.05
+#: Bootstrap resamples of the fresh episodes behind the pick's stability.
+STABILITY_RESAMPLES = 200
 
-    Probabilities get a Wilson interval, expectations a Student-t one; a property that is
-    infinite on some episode (a target never reached) or does not resolve is left out.
-    """
-    values: dict[str, list[np.ndarray]] = {name: [] for name in properties}
-    for frame in frames:
-        episodes = episodes_of(frame, rewards, safety_labels)
-        for name, text in properties.items():
-            try:
-                values[name].append(episode_values(episodes, text))
-            except LtlsafeError:
-                values.pop(name)
-                continue
-    out: dict[str, Estimate] = {}
-    for name, parts in values.items():
-        sample = np.concatenate(parts) if parts else np.zeros(0)
-        if not sample.size or np.isinf(sample).any():
-            continue
-        if isinstance(parse_property(properties[name]), ProbQuery):
-            out[name] = proportion_ci(int(sample.sum()), sample.size, confidence)
-        else:
-            out[name] = mean_ci(sample, confidence)
-    return out
+
+def _scale(observed: float, half: float) -> float:
+    return max(half, SCORE_FLOOR * max(1.0, abs(observed)))
+
+
+def _covered(value: float, low: float, high: float, observed: float) -> bool:
+    slack = COVER_TOLERANCE * max(1.0, abs(observed))
+    return bool(low - slack <= value <= high + slack)
 
 
 def _score(rows: Mapping[str, Mapping[str, Any]]) -> float:
     errors = []
     for row in rows.values():
-        half = (row["ci_high"] - row["ci_low"]) / 2
-        scale = max(half, 1e-9 * max(1.0, abs(row["observed"])))
+        scale = _scale(row["observed"], (row["ci_high"] - row["ci_low"]) / 2)
         predicted = row["predicted"]
         errors.append(
             math.inf if math.isinf(predicted) else abs(predicted - row["observed"]) / scale
         )
     return float(np.mean(errors)) if errors else math.inf
+
+
+def pick_best(scores: Mapping[str, float], states: Mapping[str, int]) -> str | None:
+    """The lowest score, where scores within :data:`TIE_TOLERANCE` of it are ties that go
+    to the chain with the most states (the finer one); ``None`` without candidates."""
+    finite = {k: v for k, v in scores.items() if math.isfinite(v)}
+    if not finite:
+        return min(scores, key=lambda k: -states[k]) if scores else None
+    low = min(finite.values())
+    tied = [k for k, v in finite.items() if v <= low + TIE_TOLERANCE]
+    return max(tied, key=lambda k: states[k])
+
+
+def pick_stability(
+    predictions: Mapping[str, Mapping[str, float]],
+    samples: Mapping[str, np.ndarray],
+    halves: Mapping[str, float],
+    states: Mapping[str, int],
+    best: str | None,
+    *,
+    resamples: int = STABILITY_RESAMPLES,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """How often :func:`pick_best` picks ``best`` when the fresh episodes are resampled
+    (bootstrap; the observed means move, the interval half-widths stay those of the
+    sample): ``{"resamples", "same_pick", "picks": {abstraction: fraction}}``."""
+    props = [k for k in samples if all(k in p for p in predictions.values())]
+    if best is None or not props or not predictions:
+        return {"resamples": 0, "same_pick": None, "picks": {}}
+    rng = np.random.default_rng(seed)
+    n = len(samples[props[0]])
+    index = rng.integers(0, n, size=(resamples, n))
+    means = {k: samples[k][index].mean(axis=1) for k in props}
+    scores = {}
+    for name, predicted in predictions.items():
+        errors = [
+            np.abs(predicted[k] - means[k]) / _scale(float(samples[k].mean()), halves[k])
+            for k in props
+        ]
+        scores[name] = np.mean(errors, axis=0)
+    picks: dict[str, int] = {}
+    for b in range(resamples):
+        pick = pick_best({k: float(v[b]) for k, v in scores.items()}, states)
+        if pick is not None:
+            picks[pick] = picks.get(pick, 0) + 1
+    return {
+        "resamples": int(resamples),
+        "same_pick": picks.get(best, 0) / resamples,
+        "picks": {k: v / resamples for k, v in sorted(picks.items(), key=lambda kv: -kv[1])},
+    }
+
+
+def _candidate(
+    built: Any, predicted: Mapping[str, float], observed: Mapping[str, Estimate]
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """One candidate's rows (per property: predicted, observed, interval, covered) and
+    its chain's facts with the score."""
+    rows = {}
+    for key, value in predicted.items():
+        est = observed[key]
+        rows[key] = {
+            "predicted": value,
+            "observed": est.value,
+            "ci_low": est.low,
+            "ci_high": est.high,
+            "covered": _covered(value, est.low, est.high, est.value),
+        }
+    chain = {
+        "form": built.abstraction.name,
+        "states": built.info["states"],
+        "transitions": built.info["transitions"],
+        "visited_once_fraction": built.info["visited_once_fraction"],
+        "restates_sample": built.info["restates_sample"],
+        "score": _score(rows),
+        "covered": sum(r["covered"] for r in rows.values()),
+    }
+    return rows, chain
 
 
 def validate_abstractions(
@@ -136,70 +202,56 @@ def validate_abstractions(
         confidence: level of the observed intervals.
 
     Returns:
-        ``{"episodes", "seed", "confidence", "backend", "rule", "best", "observed",
-        "abstractions": {abstraction: {property: {predicted, observed, ci_low, ci_high,
-        covered}}}, "chains": {abstraction: sizes, visited-once fraction, score}}``.
+        ``{"episodes", "seed", "confidence", "backend", "rule", "best", "tied",
+        "stability", "observed", "abstractions": {abstraction: {property: {predicted,
+        observed, ci_low, ci_high, covered}}}, "chains": {abstraction: sizes,
+        visited-once fraction, score}}``.
     """
     from ltlsafe.verify import check
 
     t0 = time.perf_counter()
     frames = list(fresh_batches(run, metadata, episodes, seed))
-    observed = observed_estimates(
-        frames, properties, confidence=confidence, rewards=rewards, safety_labels=safety_labels
-    )
+    samples = episode_samples(frames, properties, rewards=rewards, safety_labels=safety_labels)
+    observed = {}
+    for key, sample in samples.items():
+        est = estimate(sample, properties[key], confidence)
+        if est is not None:
+            observed[key] = est
     table: dict[str, dict[str, Any]] = {}
     chains: dict[str, dict[str, Any]] = {}
+    predictions: dict[str, dict[str, float]] = {}
     for name, form in candidate_abstractions(named).items():
         try:
             built = build_dtmc_from_trajectories(
-                df,
-                form,
-                atoms=atoms,
-                validate=False,
-                rewards=rewards,
-                safety_labels=safety_labels,
+                df, form, atoms=atoms, validate=False, rewards=rewards, safety_labels=safety_labels
             )
             names = [k for k in properties if k in observed]
             predicted = check(built.dtmc, [properties[k] for k in names], backend=backend)
         except LtlsafeError as exc:
             chains[name] = {"form": form, "error": str(exc).splitlines()[0]}
             continue
-        rows = {}
-        for key, value in zip(names, predicted):
-            est = observed[key]
-            rows[key] = {
-                "predicted": value,
-                "observed": est.value,
-                "ci_low": est.low,
-                "ci_high": est.high,
-                "covered": bool(est.low <= value <= est.high),
-            }
-        table[name] = rows
-        chains[name] = {
-            "form": built.abstraction.name,
-            "states": built.info["states"],
-            "transitions": built.info["transitions"],
-            "visited_once_fraction": built.info["visited_once_fraction"],
-            "restates_sample": built.info["restates_sample"],
-            "score": _score(rows),
-            "covered": sum(r["covered"] for r in rows.values()),
-        }
-    usable = {
-        k: c["score"]
-        for k, c in chains.items()
-        if "score" in c and c["visited_once_fraction"] < RESTATES_SAMPLE_FRACTION
-    }
+        table[name], chains[name] = _candidate(built, dict(zip(names, predicted)), observed)
+        if chains[name]["visited_once_fraction"] < RESTATES_SAMPLE_FRACTION:
+            predictions[name] = dict(zip(names, predicted))
+    usable = {k: chains[k]["score"] for k in predictions}
+    states = {k: int(c["states"]) for k, c in chains.items() if "states" in c}
+    best = pick_best(usable, states)
+    low = min(usable.values(), default=math.inf)
+    halves = {k: (e.high - e.low) / 2 for k, e in observed.items()}
     return {
         "episodes": int(episodes),
         "seed": int(seed),
         "confidence": confidence,
         "backend": backend,
-        "rule": "lowest mean |predicted - observed| / CI half-width among abstractions whose "
-        f"states are visited once in under {RESTATES_SAMPLE_FRACTION:.0%} of cases",
-        # Ties (often: every count-based chain has the sample's totals) go to the finer chain.
-        "best": min(usable, key=lambda k: (round(usable[k], 6), -chains[k]["states"]))
-        if usable
-        else None,
+        "rule": "lowest mean |predicted - observed| / CI half-width (at least "
+        f"{SCORE_FLOOR:g} x max(1, |observed|)) among abstractions whose states are visited "
+        f"once in under {RESTATES_SAMPLE_FRACTION:.0%} of cases; scores within "
+        f"{TIE_TOLERANCE:g} of the lowest are ties, won by the finer chain (more states)",
+        "best": best,
+        "tied": sorted(k for k, v in usable.items() if v <= low + TIE_TOLERANCE),
+        "stability": pick_stability(
+            predictions, {k: samples[k] for k in observed}, halves, states, best, seed=seed
+        ),
         "observed": {k: v.to_dict() for k, v in observed.items()},
         "abstractions": table,
         "chains": chains,

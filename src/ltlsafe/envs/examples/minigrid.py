@@ -45,15 +45,16 @@ def labels(obs: Any, action: Any, info: Any, env: Any) -> dict[str, Any]:
 
 
 def cell_and_direction(df: Any) -> np.ndarray:
-    """One DTMC state per (layout, cell, direction) the step led to: the table → keys.
+    """One DTMC state per (layout, cell, direction) the agent is in before a step: the
+    table → keys.
 
-    Labels are recorded after the step, so a row's state is where its step led (as for the
-    ``labels`` abstraction); the lava and goal cells are states of their own. The layout
-    (the gap in the lava wall) is part of the state: the agent's view, and so its policy,
-    depends on it, and a chain that merged the layouts would let an episode walk from one
-    layout's safe cell into another's lava (without it, P(no violation) came out 0.34 on a
-    run whose 100 episodes gave 0.92). Tables recorded before the gap labels existed get
-    the layout-free keys.
+    Labels are recorded after each step, so a row's state is where the *previous* step led
+    (an episode's first row gets a start key of its own, -1); the lava and goal cells are
+    states of their own. The layout (the gap in the lava wall) is part of the state: the
+    agent's view, and so its policy, depends on it, and a chain that merged the layouts
+    would let an episode walk from one layout's safe cell into another's lava (without it,
+    P(no violation) came out 0.34 on a run whose 100 episodes gave 0.92). Tables recorded
+    before the gap labels existed get the layout-free keys.
     """
     x = df["label:agent_x"].to_numpy().astype(np.int64)
     y = df["label:agent_y"].to_numpy().astype(np.int64)
@@ -63,4 +64,9 @@ def cell_and_direction(df: Any) -> np.ndarray:
         gx = df["label:gap_x"].to_numpy().astype(np.int64) + 1  # -1 (no gap) → 0
         gy = df["label:gap_y"].to_numpy().astype(np.int64) + 1
         key = key + (gx * 64 + gy) * (64 * 64 * 4)
-    return key
+    episode = df["episode"].to_numpy()
+    before = np.empty_like(key)
+    before[1:] = key[:-1]
+    first = np.r_[True, episode[1:] != episode[:-1]]
+    before[first] = -1
+    return before

@@ -24,22 +24,21 @@ NUCLEAR = EnvProfile(
     safety_labels=("exceed",),
     rewards={"battery": "battery_used", "radiation": "radiation"},
     properties=(
-        DefaultProperty("battery", 'R{"battery"}=? [F $end]', "battery"),
-        DefaultProperty("radiation", 'R{"radiation"}=? [F $end]', "radiation"),
-        DefaultProperty("steps", 'R{"steps"}=? [F $end]', "steps"),
-        DefaultProperty("exceed", 'P=? [F "exceed"]', "exceed"),
-        DefaultProperty("done", 'P=? [F "done"]', "done"),
-        DefaultProperty("done_within_k", 'P=? [F<=$horizon "done"]', "done_within_k"),
+        DefaultProperty("battery", 'R{"battery"}=? [F $end]'),
+        DefaultProperty("radiation", 'R{"radiation"}=? [F $end]'),
+        DefaultProperty("steps", 'R{"steps"}=? [F $end]'),
+        DefaultProperty("exceed", 'P=? [F "exceed"]'),
+        DefaultProperty("done", 'P=? [F "done"]'),
+        DefaultProperty("done_within_k", 'P=? [F<=$horizon "done"]'),
         # Totals over the first k steps: what a step-limited episode measures. On an induced
         # DTMC (no step limit) these, not the unbounded totals, match the Monte Carlo
         # estimates of truncated episodes. On a trajectory DTMC the unbounded totals are the
         # sample means (flow conservation); the k-step totals are smaller when the chain has
         # cycles (it then allows paths longer than k, cut off here).
-        DefaultProperty("battery_k", 'R{"battery"}=? [C<=$horizon]', "battery"),
-        DefaultProperty("radiation_k", 'R{"radiation"}=? [C<=$horizon]', "radiation"),
-        DefaultProperty("steps_k", 'R{"steps"}=? [C<=$horizon]', "steps"),
+        DefaultProperty("battery_k", 'R{"battery"}=? [C<=$horizon]'),
+        DefaultProperty("radiation_k", 'R{"radiation"}=? [C<=$horizon]'),
+        DefaultProperty("steps_k", 'R{"steps"}=? [C<=$horizon]'),
     ),
-    mc_events={"exceed": ("ever", "label:exceed")},
     summary_metrics={"battery": "battery_used", "radiation": "radiation"},
     model="ltlsafe.envs.nuclear.model:NuclearPlantModel",
     step_bounds="ltlsafe.envs.nuclear.profile:step_bounds",

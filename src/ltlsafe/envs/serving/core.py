@@ -101,7 +101,7 @@ class ServingRobotsCore:
             "min_dist",
             "served",
             "all_served",
-            "done",
+            "episode_end",
             *(f"battery_{i}" for i in range(r)),
         )
         self.extra_names: tuple[str, ...] = ("battery_used",)
@@ -389,7 +389,7 @@ class ServingRobotsCore:
             "min_dist": min_dist,
             "served": served_f,
             "all_served": all_served,
-            "done": terminated | truncated,
+            "episode_end": terminated | truncated,
         }
         for i in range(self.n_robots):
             labels[f"battery_{i}"] = battery[:, i].copy()
@@ -479,7 +479,7 @@ class ServingRobotsCore:
             "min_dist": min_dist,
             "served": served,
             "all_served": all_served,
-            "done": done,
+            "episode_end": done,
         }
         for i in range(self.n_robots):
             labels[f"battery_{i}"] = battery[..., i]
@@ -512,7 +512,7 @@ class ServingRobotsCore:
             "min_dist": min_dist,
             "served": served_mask.sum(axis=1).astype(np.float64),
             "all_served": all_served,
-            "done": all_served | (t + 1 >= o.max_steps),
+            "episode_end": all_served | (t + 1 >= o.max_steps),
         }
         for i in range(self.n_robots):
             labels[f"battery_{i}"] = battery[:, i]

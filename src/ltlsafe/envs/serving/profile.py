@@ -35,13 +35,12 @@ SERVING = EnvProfile(
     safety_labels=("collision",),
     rewards={"collisions": "label:collision", "battery": "battery_used"},
     properties=(
-        DefaultProperty("steps", 'R{"steps"}=? [F $end]', "steps"),
-        DefaultProperty("collisions", 'R{"collisions"}=? [F $end]', "collisions"),
-        DefaultProperty("battery", 'R{"battery"}=? [F $end]', "battery"),
-        DefaultProperty("no_collision", 'P=? [G !"collision"]', "no_collision"),
-        DefaultProperty("done_within_k", 'P=? [F<=$horizon "done"]', "done_within_k"),
+        DefaultProperty("steps", 'R{"steps"}=? [F $end]'),
+        DefaultProperty("collisions", 'R{"collisions"}=? [F $end]'),
+        DefaultProperty("battery", 'R{"battery"}=? [F $end]'),
+        DefaultProperty("no_collision", 'P=? [G !"collision"]'),
+        DefaultProperty("done_within_k", 'P=? [F<=$horizon "done"]'),
     ),
-    mc_events={"no_collision": ("never", "label:collision")},
     summary_metrics={
         "collisions_per_episode": "label:collision",
         "served_per_episode": "label:served",
