@@ -18,12 +18,15 @@ Seeds: ``reset(seed=s)`` gives copy ``i`` the seed ``s + i`` (a sequence: one pe
 later episodes of a copy continue its own generator, so a run is reproducible.
 
 The label names are those the labelling returns on a probe step (a separate copy, reset
-with seed 0 and stepped once with action 0); every later step must return them all.
+with seed 0 and stepped once with action 0); every later step must return them all. With
+``shield_simulate``, the probe also steps pairs of differently seeded copies from a few
+states and warns when they disagree (:data:`STOCHASTIC_WARNING`).
 """
 
 from __future__ import annotations
 
 import functools
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -36,6 +39,14 @@ from ltlsafe.envs.generic.single import ERROR_KEY, LABELS_KEY, make_env
 from ltlsafe.errors import ConfigError, LabelError
 
 VEC_ENVS = ("dummy", "subproc")
+#: Printed when ``shield_simulate`` meets an environment whose copies disagree.
+STOCHASTIC_WARNING = (
+    "shield_simulate: {env!r} is stochastic (two copies stepped with one action from one "
+    "state disagreed), so each simulated prediction is one sampled outcome, not the future: "
+    "the shield can let an unsafe outcome through, and zero violations in an evaluation are "
+    "then no guarantee. A sound shield needs predict_labels(candidates) returning the worst "
+    "case over a step's outcomes (or a shield computed from the environment's model)"
+)
 
 
 @dataclass(frozen=True)
@@ -161,6 +172,12 @@ class GymCore:
         labels = info[LABELS_KEY]
         self.label_names: tuple[str, ...] = tuple(labels)
         self._boolean = {k: isinstance(v, (bool, np.bool_)) for k, v in labels.items()}
+        #: Whether simulated copies were seen to disagree (``None``: not probed).
+        self.stochastic: bool | None = None
+        if self.predictor in ("clone", "deepcopy"):
+            self.stochastic = inner.ltlsafe_looks_stochastic()
+            if self.stochastic:
+                warnings.warn(STOCHASTIC_WARNING.format(env=self.options.env_id), stacklevel=3)
 
     # --- the core contract -----------------------------------------------------------------
 

@@ -163,6 +163,18 @@ class Labelled(gymnasium.Wrapper):  # type: ignore[type-arg]
             else None
         )
         self.discrete = isinstance(env.action_space, spaces.Discrete)
+        # Simulated copies get their own random state from this generator (reseeded with
+        # each seeded reset): a deepcopy would otherwise carry the environment's generator,
+        # and the "prediction" of a stochastic step would be its real outcome.
+        self._sim_rng = np.random.default_rng(SIMULATION_SALT)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Reset the environment; a seed also reseeds the simulated copies' randomness."""
+        if seed is not None:
+            self._sim_rng = np.random.default_rng([int(seed), SIMULATION_SALT])
+        return self.env.reset(seed=seed, options=options)
 
     def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
         """Step and label (a hook error is reported in ``info[ERROR_KEY]``)."""
@@ -191,11 +203,19 @@ class Labelled(gymnasium.Wrapper):  # type: ignore[type-arg]
         names = list(rows[0]) if rows else []
         return {name: np.asarray([row[name] for row in rows]) for name in names}
 
+    def _fresh_generator(self) -> np.random.Generator:
+        return np.random.default_rng(int(self._sim_rng.integers(2**63)))
+
     def _simulate(self, action: Any) -> dict[str, Any]:
-        """The labels of ``action`` from a copy; the environment itself is unchanged."""
+        """The labels of ``action`` from a copy; the environment itself is unchanged.
+
+        The copy draws its randomness from a fresh generator: on a stochastic environment
+        the prediction is one sample of the step's outcome, not the outcome itself.
+        """
         if self.predictor == "clone":
             return self._simulate_clone(action)
         sim = copy.deepcopy(self.env)
+        _set_generator(sim, self._fresh_generator())
         obs, _, _, _, info = sim.step(action)
         return self.labeller(obs, action, dict(info), sim.unwrapped)
 
@@ -209,13 +229,95 @@ class Labelled(gymnasium.Wrapper):  # type: ignore[type-arg]
                 (layer, {k: copy.deepcopy(v) for k, v in vars(layer).items() if k != "env"})
             )
             layer = layer.env
+        generator = copy.deepcopy(getattr(unwrapped, "_np_random", None))
+        _set_generator(self.env, self._fresh_generator())
         try:
             obs, _, _, _, info = self.env.step(action)
             return self.labeller(obs, action, dict(info), unwrapped)
         finally:
             unwrapped.restore(state)  # type: ignore[attr-defined]
+            unwrapped._np_random = generator  # type: ignore[attr-defined]
             for layer, attrs in saved:
                 vars(layer).update(attrs)
+
+    def ltlsafe_looks_stochastic(self, states: int = 8, seed: int = 0) -> bool | None:
+        """Whether two copies stepped with one action from one state can disagree.
+
+        Walks ``states`` states of a copy (seeded random actions); from each, every action
+        (at most 8) is stepped on two copies with differently seeded generators and their
+        observations, rewards, ends and labels compared. ``True`` proves the environment
+        stochastic; ``False`` only says no disagreement was seen; ``None``: the environment
+        cannot be deep-copied. Randomness outside Gymnasium's ``np_random`` is not varied.
+        """
+        rng = np.random.default_rng(seed)
+        try:
+            walker = copy.deepcopy(self.env)
+        except Exception:  # noqa: BLE001 - an environment that cannot be copied is not probed
+            return None
+        walker.reset(seed=seed)
+        space = self.env.action_space
+        for _ in range(states):
+            for action in _probe_actions(space, rng):
+                a, b = (self._outcome(walker, action, int(s)) for s in rng.integers(2**63, size=2))
+                if not _same_outcome(a, b):
+                    return True
+            _, _, terminated, truncated, _ = walker.step(next(iter(_probe_actions(space, rng))))
+            if terminated or truncated:
+                walker.reset(seed=int(rng.integers(2**31)))
+        return False
+
+    def _outcome(self, env: Any, action: Any, seed: int) -> tuple[Any, ...]:
+        sim = copy.deepcopy(env)
+        _set_generator(sim, np.random.default_rng(seed))
+        obs, reward, terminated, _, info = sim.step(action)
+        labels = self.labeller(obs, action, dict(info), sim.unwrapped)
+        return obs, float(reward), bool(terminated), labels
+
+
+#: Mixed into the seeds of the shield's simulated copies (their randomness is their own).
+SIMULATION_SALT = 0x51A1
+
+
+def _set_generator(env: gymnasium.Env[Any, Any], generator: np.random.Generator) -> None:
+    """Give the environment (its unwrapped core) ``generator`` as its random state."""
+    env.unwrapped._np_random = generator  # type: ignore[attr-defined]
+
+
+def _probe_actions(space: Any, rng: np.random.Generator) -> list[Any]:
+    """Every Discrete action (at most 8, else 8 of them), or 8 MultiDiscrete vectors."""
+    if isinstance(space, spaces.Discrete):
+        n = int(space.n)
+        chosen = range(n) if n <= 8 else rng.choice(n, size=8, replace=False)
+        return [int(space.start) + int(a) for a in chosen]
+    nvec = np.asarray(space.nvec).reshape(-1)
+    return [rng.integers(0, nvec).astype(np.int64) for _ in range(8)]
+
+
+def _same_outcome(a: tuple[Any, ...], b: tuple[Any, ...]) -> bool:
+    """Whether two simulated outcomes ``(obs, reward, terminated, labels)`` agree."""
+    obs_a, *rest_a = a
+    obs_b, *rest_b = b
+    try:
+        same_obs = all(
+            np.array_equal(np.asarray(x), np.asarray(y))
+            for x, y in zip(_leaves(obs_a), _leaves(obs_b), strict=True)
+        )
+    except ValueError:  # different structure
+        return False
+    labels_a, labels_b = rest_a.pop(), rest_b.pop()
+    same_labels = labels_a.keys() == labels_b.keys() and all(
+        np.array_equal(np.asarray(labels_a[k]), np.asarray(labels_b[k])) for k in labels_a
+    )
+    return same_obs and rest_a == rest_b and same_labels
+
+
+def _leaves(obs: Any) -> list[Any]:
+    """The arrays of a (possibly nested dict/tuple) observation, in a fixed order."""
+    if isinstance(obs, Mapping):
+        return [leaf for k in sorted(obs) for leaf in _leaves(obs[k])]
+    if isinstance(obs, tuple):
+        return [leaf for item in obs for leaf in _leaves(item)]
+    return [obs]
 
 
 def _find(env: gymnasium.Env[Any, Any], name: str) -> Any:
