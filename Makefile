@@ -2,10 +2,11 @@
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-# envs: MiniGrid and highway-env, so the bring-your-own-environment tests run (CI too).
-EXTRAS ?= dev,ray,envs
+# envs: MiniGrid and highway-env, so the bring-your-own-environment tests run (CI too);
+# docs: the documentation site's builder.
+EXTRAS ?= dev,ray,envs,docs
 
-.PHONY: setup test test-fast lint reproduce clean
+.PHONY: setup test test-fast lint reproduce docs clean
 
 setup: $(BIN)/ltlsafe
 
@@ -31,5 +32,10 @@ lint: setup
 reproduce: setup
 	OMP_NUM_THREADS=1 $(BIN)/ltlsafe reproduce serving --quick --out runs/serving-quick
 
+# The documentation site (site/): docs/*.md, README.md as its home page, and the API
+# reference from the docstrings; --strict turns every warning (a broken link) into a failure.
+docs: setup
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
+
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) build site *.egg-info .pytest_cache .mypy_cache .ruff_cache

@@ -2,7 +2,7 @@
 
 (a) A DTMC built and checked with stormpy from its sparse arrays, against the same chain
     written as a PRISM-language file and parsed/built by stormpy. The text route is
-    super-linear (REFERENCE.md: 10^4 states 5.8 s, 10^5 states 440 s), so it is measured
+    super-linear (seconds at 10^4 states, minutes at 10^5), so it is measured
     only at small sizes, a power law is fitted, and its 10^6-state time is *extrapolated*
     (printed as such). The arrays route is measured at every size up to 10^6.
 (b) The built-in scipy checker against Storm on the same 10^5-state chain.

@@ -107,7 +107,7 @@ def _sb3_defaults_run(run: Path, env: str, seed: int, timesteps: int, lr: float)
     model.save(run / "model.zip")
 
 
-#: A throughput-first PPO preset (REFERENCE.md: 64 batched envs, minibatch 1024, 4 epochs).
+#: A throughput-first PPO preset (64 batched envs, minibatch 1024, 4 epochs: BENCHMARKS.md).
 FAST_PRESET = {"n_envs": 64, "n_steps": 64, "batch_size": 1024, "n_epochs": 4}
 
 

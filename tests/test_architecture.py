@@ -1,6 +1,6 @@
 """The package's shape: a one-way layer graph, no module cycles, short modules and functions.
 
-DESIGN.md orders the layers, lowest first; a module may import its own layer and lower
+docs/design.md orders the layers, lowest first; a module may import its own layer and lower
 ones only — every import, also those inside functions. The generic packages (safety, train,
 verify) name no environment: what they need comes from the environment's profile.
 """

@@ -1,7 +1,7 @@
 """The prism backend and the exported files against the real PRISM.
 
-Skipped with a reason where no PRISM is found: ``.ci/run`` unpacks
-../shared/tools/prism-dist.tar.gz and sets ``LTLSAFE_PRISM``; locally, unpack it and set
+Skipped with a reason where no PRISM is found: ``.ci/run`` unpacks a PRISM distribution
+and sets ``LTLSAFE_PRISM``; locally, unpack one (``prism-dist``) and set
 ``LTLSAFE_PRISM=/path/to/prism-dist``. Each test starts PRISM's JVM once or twice (about
 2 s each), so every chain is checked with all its properties in one PRISM run.
 """
@@ -24,7 +24,7 @@ from ltlsafe.verify.export import write_dtmc_files
 PRISM = prism_executable()
 pytestmark = pytest.mark.skipif(
     PRISM is None,
-    reason="no PRISM found: unpack ../shared/tools/prism-dist.tar.gz and set "
+    reason="no PRISM found: unpack a PRISM distribution (prism-dist) and set "
     "LTLSAFE_PRISM=<folder>/prism-dist (or put `prism` on PATH)",
 )
 

@@ -1,7 +1,7 @@
 """ltlsafe's temporal logic: parse LTL, evaluate it on finite traces, monitor it vectorised.
 
 ``parse(text) -> Formula`` (Spot/PRISM syntax, numeric predicates), ``evaluate(f, trace)``
-(the reference LTLf semantics of SPEC §1), and ``compile(formula) -> Monitor`` (minimal DFAs
+(the reference finite-trace semantics of docs/logic.md), and ``compile(formula) -> Monitor`` (minimal DFAs
 stepped for N environments with numpy, three-valued :class:`Verdict`).
 """
 

@@ -40,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "check",
         help="check a recorded trace against an LTL formula",
         description=(
-            "Check a recorded trace against an LTL formula (finite-trace semantics of SPEC §1). "
+            "Check a recorded trace against an LTL formula (finite-trace semantics: docs/logic.md). "
             "Exit status: 0 satisfied, 1 violated, 3 pending (truncated prefix), 2 bad input."
         ),
     )

@@ -10,7 +10,7 @@
   parenthesised because PRISM's temporal precedence is the opposite of Spot's
   (there ``F a & b`` means ``F (a & b)``).
 * :func:`to_ltlf2dfa` writes the input language of the ``ltlf2dfa`` package, with the bounded
-  operators expanded into nested next operators under SPEC §1's finite-trace conventions;
+  operators expanded into nested next operators under the finite-trace conventions of docs/logic.md;
   the test suite uses it as an independent oracle.
 """
 
@@ -211,7 +211,7 @@ def _weak_next(text: str, times: int) -> str:
 def to_ltlf2dfa(f: Formula) -> str:
     """The formula in the ``ltlf2dfa`` package's syntax, fully parenthesised.
 
-    SPEC §1 conventions are spelled out with ltlf2dfa's strong ``X`` and weak ``WX``:
+    The finite-trace conventions (docs/logic.md) are spelled out with ltlf2dfa's strong ``X`` and weak ``WX``:
     ``F[a:b] φ`` = ``X^a (φ | X (φ | ... X φ))`` (strong: the witness lies inside the trace),
     ``G[a:b] φ`` = ``WX^a (φ & WX (φ & ... WX φ))`` (weak), ``φ U<=k ψ`` =
     ``ψ | (φ & X (ψ | (φ & X ...)))``; ``W`` and ``M`` via ``U``, ``R`` via ``!(!φ U !ψ)``.

@@ -1,4 +1,4 @@
-"""A hand-written recursive-descent parser for ltlsafe's temporal logic (SPEC §1).
+"""A hand-written recursive-descent parser for ltlsafe's temporal logic (docs/logic.md).
 
 The syntax is Spot's, plus PRISM's bounded operators and numeric predicates. Precedence,
 lowest first (binary operators of one row share a level)::
@@ -577,7 +577,7 @@ class _Parser:
 
 
 def parse(text: str) -> Formula:
-    """Parse a formula written in ltlsafe's Spot/PRISM-compatible syntax (SPEC §1).
+    """Parse a formula written in ltlsafe's Spot/PRISM-compatible syntax (docs/logic.md).
 
     Args:
         text: The formula, e.g. ``"G !collision & G (min_dist >= 0.5)"``.

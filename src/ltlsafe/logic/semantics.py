@@ -1,7 +1,7 @@
 """Reference semantics: a direct, obviously-correct LTLf evaluator on complete finite traces.
 
 This module is the oracle the compiled monitor is tested against, so it favours clarity over
-speed: every operator is evaluated straight from its definition in SPEC §1, by recursion on
+speed: every operator is evaluated straight from its definition in docs/logic.md, by recursion on
 the formula and quantification over trace positions. Memoisation on ``(subformula, i)`` keeps
 it polynomial on the short traces the tests use; nothing here is used on a hot path.
 

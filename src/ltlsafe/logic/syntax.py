@@ -13,7 +13,7 @@ Two layers:
   Bounds are in steps; ``hi=None`` means unbounded. ``F[a:b]`` is :class:`Finally` with
   ``lo=a, hi=b``; PRISM's ``F<=k`` is the same node with ``lo=0, hi=k``.
 
-Finite-trace conventions (SPEC §1) are documented on each temporal node and implemented by
+Finite-trace conventions (docs/logic.md) are documented on each temporal node and implemented by
 :mod:`ltlsafe.logic.semantics` (the reference evaluator).
 
 The canonical Spot printer (:func:`to_spot`, :func:`format_expr`) lives here too, because

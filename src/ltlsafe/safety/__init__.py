@@ -1,4 +1,4 @@
-"""Enforcing an LTL constraint: one shared monitor, four modes (SPEC §3).
+"""Enforcing an LTL constraint: one shared monitor, four modes (docs/contracts.md, "The constraint layer").
 
 * :mod:`~ltlsafe.safety.constraint` — :class:`CostMonitor`, the compiled spec stepped on
   batched labels (cost = newly counted violations, verdict), shared by every mode;

@@ -7,7 +7,7 @@ violations, the Safety-Gymnasium ``info["cost"]`` convention) and the three-valu
 The modes ``none``, ``penalty``, ``lagrangian`` and ``shield`` all read this one monitor, so a
 cost means the same thing whichever mode trained the agent.
 
-Autoreset pitfall (REFERENCE.md): the monitor must be stepped on the *last* step of an
+Autoreset pitfall (docs/design.md, "Finite traces"): the monitor must be stepped on the *last* step of an
 episode before its state is reset; callers therefore call :meth:`CostMonitor.step` first
 and :meth:`CostMonitor.reset_where` with the done mask afterwards.
 """

@@ -7,7 +7,7 @@ dual step is plain projected gradient ascent,
     λ ← max(0, λ + lr · (J_c − d)),
 
 taken from the mean cost of the episodes finished in the last rollout, *before* the policy
-update that uses it (REFERENCE.md pitfalls: an unclamped λ goes negative and rewards
+update that uses it (docs/design.md, "The Lagrangian": an unclamped λ goes negative and rewards
 violations; Adam on a scalar makes constant-size steps whatever the constraint gap).
 
 The policy side shapes the reward as ``r − λ·c``. With SB3's PPO this is the simplest correct
@@ -22,7 +22,7 @@ import numpy as np
 
 from ltlsafe.errors import ConfigError
 
-#: OmniSafe's defaults (REFERENCE.md): initial λ, its learning rate; and a hard constraint.
+#: The usual constrained-RL defaults (as in OmniSafe): initial λ, its learning rate; and a hard constraint.
 DEFAULT_INITIAL = 0.001
 DEFAULT_LR = 0.035
 DEFAULT_COST_LIMIT = 0.0

@@ -17,7 +17,7 @@ with ``N = 1``. Its three operations, in the order of one step:
 4. :meth:`ConstraintLayer.reset_where` — once the caller has reset the finished copies.
 
 The monitor must see an episode's *last* step before it is reset (the Gymnasium autoreset
-pitfall, REFERENCE.md), which this order guarantees.
+pitfall, docs/design.md), which this order guarantees.
 """
 
 from __future__ import annotations

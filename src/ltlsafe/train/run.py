@@ -123,7 +123,7 @@ def seed_everything(seed: int) -> None:
     if int(seed) < 0:
         raise ConfigError(f"seed: must be >= 0, got {seed!r}")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    torch.set_num_threads(1)  # 2 threads on a busy 2-core box is 10-50x slower (REFERENCE.md)
+    torch.set_num_threads(1)  # 2 threads on a busy 2-core box is 10-50x slower (docs/design.md)
     torch.use_deterministic_algorithms(True, warn_only=True)
     set_random_seed(int(seed) % 2**32)
 

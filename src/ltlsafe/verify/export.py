@@ -10,9 +10,8 @@ them gives the toolkit's numbers:
   (:mod:`ltlsafe.verify.start_state`: ``"init"``, every step bound and ``X`` stay right);
 * several equally likely initial states are averaged: each property is written as
   ``filter(avg, φ, "init")`` (PRISM otherwise prints the range over the initial states);
-* the ``.pm`` header and :func:`prism_commands` name the flags. PRISM's default engine
-  (MTBDD) took 40 s to build a 1,932-state ``.pm``, 459 s at 8,492; ``-ex`` takes 3–8 s on
-  the ``.pm`` and the explicit files build in under a second (about 100× faster).
+* the ``.pm`` header and :func:`prism_commands` name the flags, ``-ex`` included: PRISM's
+  default engine (MTBDD) is far slower to build such chains (docs/verify.md, "PRISM").
 """
 
 from __future__ import annotations
@@ -29,7 +28,7 @@ from ltlsafe.verify.dtmc import DTMC
 from ltlsafe.verify.properties import Property
 from ltlsafe.verify.start_state import needs_start_state, with_start_state
 
-#: Largest chain written as PRISM-language text (one command per state; see REFERENCE.md).
+#: Largest chain written as PRISM-language text (one command per state; docs/design.md, "Model checking").
 PM_STATE_LIMIT = 20_000
 
 

@@ -6,7 +6,7 @@
   The ``init`` label carries only a *set*, so a DTMC whose initial distribution is not
   uniform on its support cannot be written exactly; call :meth:`DTMC.with_start_state` first.
 * PRISM language (``.pm`` + ``.props``): one command per state; for people and for PRISM.
-  Parsing it is super-linear in Storm (REFERENCE.md: 10^5 states took minutes), so checkers
+  Parsing it is super-linear in Storm (docs/design.md, "Model checking"), so checkers
   never build models from it.
 
 Separate from :mod:`ltlsafe.verify.dtmc`, which holds the chain type and its validation:

@@ -1,4 +1,4 @@
-"""Serving Robots (paper §3.3.1, SPEC §2.1) as a batched numpy core: N restaurants per call.
+"""Serving Robots (the paper's first case study, §3.3.1; docs/envs.md) as a batched numpy core: N restaurants per call.
 
 Three robots move on a continuous 10 × 10 floor and serve requests issued by 13 seats.
 This module holds the only implementation of the dynamics; the Gymnasium, VectorEnv and

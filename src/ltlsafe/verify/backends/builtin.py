@@ -24,7 +24,7 @@ built from trajectories: long paths with small loops), a direct solve in topolog
 of the components, which has fill-in only inside them; otherwise BiCGSTAB with relative
 residual tolerance :data:`ITERATIVE_RTOL`, its residual checked by us (GMRES, then a direct
 solve, if it did not converge). A plain direct solve is avoided on large unstructured
-chains because its fill-in is catastrophic (REFERENCE.md: 10 s at 10^4 random states).
+chains because its fill-in is catastrophic (docs/design.md, "Model checking").
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """PRISM as an external program: write explicit files, run ``prism``, parse ``Result:`` lines.
 
-The chain goes to PRISM as explicit ``.tra``/``.lab``/``.srew`` files (PRISM's ``-ex``:
-0.4 s build at 8,492 states), never as PRISM-language text (PRISM's default engine takes
-minutes to build a ``.pm`` of a few thousand states; ../shared/tools/README.md).
+The chain goes to PRISM as explicit ``.tra``/``.lab``/``.srew`` files read by PRISM's
+explicit engine (``-ex``), never as PRISM-language text, which PRISM's default engine builds
+far more slowly (docs/design.md, "Model checking"; figures in BENCHMARKS.md).
 
 Solver settings (:data:`SETTINGS`, recorded in ``verify.json``): explicit engine,
 Gauss–Seidel, **absolute** stopping criterion ``-epsilon 1e-10`` and ``-maxiters`` of
@@ -19,7 +19,7 @@ other initial distribution gets a start state and rewritten properties
 
 Where PRISM is: ``$LTLSAFE_PRISM`` (the ``prism`` launcher, or the unpacked ``prism-dist``
 folder), else ``prism`` on PATH. The tests run this module against the real PRISM when one
-is found (``.ci/run`` unpacks ../shared/tools/prism-dist.tar.gz) and against a fake
+is found (``.ci/run`` unpacks the PRISM distribution CI provides) and against a fake
 ``prism`` script for the command line and the parser's edge cases.
 """
 

@@ -1,17 +1,17 @@
 """Storm through stormpy: the model is built from the sparse arrays, never from text.
 
-The stormpy 2.0 API (REFERENCE.md): a ``SparseMatrixBuilder`` filled in row order, a
+The stormpy 2.x API (docs/design.md, "Model checking"): a ``SparseMatrixBuilder`` filled in row order, a
 ``StateLabeling`` with ``init``, one ``SparseRewardModel`` per reward structure, assembled
-by ``SparseModelComponents`` into a ``SparseDtmc``. Building a 10^6-state chain this way
-takes well under a second; the same chain as PRISM-language text takes hours.
+by ``SparseModelComponents`` into a ``SparseDtmc``. This route is orders of magnitude
+faster than parsing the same chain as PRISM-language text, whose cost grows faster than
+linearly (BENCHMARKS.md, "Verification: model checking").
 
 Precision is set explicitly: Storm's default (topological solver, 1e-6 relative stopping)
-left ~8e-8 relative error on random chains. We use the native solver with *optimistic*
+leaves errors well above that on random chains. We use the native solver with *optimistic*
 value iteration at :data:`PRECISION` relative: it stops only once a guessed upper bound is
-verified, so the bound is sound rather than "iterates stopped changing". Measured on random
-chains against scipy (true relative error, time): 10^6 states OVI 5e-12 in 10 s, sound
-value iteration 6e-11 in 24 s, power iteration 6e-12 in 7 s (unsound stopping rule);
-3·10^5 states OVI 0.9 s, default topological 0.5 s at 8e-8 error.
+verified, so the bound is sound rather than "iterates stopped changing", and it was the
+most accurate of the configurations compared at a competitive time (BENCHMARKS.md,
+"Solver choice").
 """
 
 from __future__ import annotations
