@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import base64
 import datetime as _dt
-import html
+import functools
 import json
 import os
 from pathlib import Path
 from typing import Any
 
+import jinja2
 import pandas as pd
 
 from ltlsafe.atomic import write_json, write_text
@@ -30,16 +31,8 @@ from ltlsafe.report.tables import Table, build_tables, fmt, runs_table, tables_m
 from ltlsafe.report.verification import verification_tables
 from ltlsafe.rundir import read_json_object
 
-_STYLE = """
-body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1180px;margin:2em auto;padding:0 1em;color:#222}
-h1{font-size:1.7em}h2{border-bottom:1px solid #ddd;padding-bottom:.2em;margin-top:1.8em}
-table{border-collapse:collapse;margin:.6em 0;font-size:.85em}th,td{border:1px solid #ccc;padding:.25em .5em;text-align:right}
-th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}
-.note{font-size:.8em;color:#555;font-style:italic}figure{margin:1.2em 0}figure img{max-width:100%;border:1px solid #eee}
-figcaption{font-size:.9em;color:#333;max-width:900px}.reproduced{background:#e3f6e3}
-.contradicted{background:#fde2e2}.inconclusive{background:#eee}code{background:#f5f5f5;padding:0 .2em}
-.claims td{text-align:left}
-"""
+#: The page's template (Jinja2, autoescaped) and its inline style sheet.
+TEMPLATE = "report.html.j2"
 
 
 def _references(root: Path) -> dict[str, Any] | None:
@@ -124,38 +117,6 @@ def build_report(
     return files
 
 
-def _claims_html(claims: list[Claim], paper: bool = True) -> list[str]:
-    """The claims section: the rule, one row per claim, the counts."""
-    esc = html.escape
-    title = "The paper's claims against our data" if paper else "Claims: does a mode violate less?"
-    parts = [
-        f"<h2 id='claims'>{title}</h2>",
-        "<p>Each status is a one-sided test on this sweep's per-seed results, α = 0.05 "
-        "(see the tables below): “reproduced” = significant as claimed, “contradicted” = "
-        "significant against, “inconclusive” = neither. Two modes are compared by a "
-        "permutation test stratified by config, trends by Spearman's ρ, a best config by a "
-        "Welch test against the runner-up; claims.json has each test, p-value and effect "
-        "with its 95 % CI."
-        + (
-            f" With fewer than {FULL_SEEDS} seeds per config the claims are indicative only."
-            if any(c.indicative for c in claims)
-            else ""
-        )
-        + "</p>",
-        "<table class='claims'><thead><tr><th>Where</th><th>Claim</th><th>Status</th><th>Evidence</th></tr></thead><tbody>",
-    ]
-    for claim in claims:
-        css = claim.status.replace(" ", "-")
-        parts.append(
-            f"<tr class='{css}'><td>{esc(claim.where)}</td><td>{esc(claim.text)}</td>"
-            f"<td><b>{esc(claim.status)}</b></td><td>{esc(claim.evidence)}</td></tr>"
-        )
-    parts.append("</tbody></table>")
-    counts = {s: sum(c.status == s for c in claims) for s in STATUSES}
-    parts.append("<p>" + ", ".join(f"{v} {k}" for k, v in counts.items()) + ".</p>")
-    return parts
-
-
 def render_html(
     experiment: str,
     meta: dict[str, Any],
@@ -168,108 +129,84 @@ def render_html(
     *,
     verification: tuple[str, list[Table]] = ("", []),
 ) -> str:
-    """The self-contained HTML page (``verification``: :func:`verification_tables`)."""
-    esc = html.escape
+    """The self-contained HTML page (``verification``: :func:`verification_tables`).
+
+    The page is ``templates/report.html.j2`` rendered with autoescaping: every text from
+    the runs is escaped; only the tables' own HTML (built escaped) is inserted as is.
+    """
     n_ok = int((df["status"] == "ok").sum()) if len(df) else 0
     n_failed = int((df["status"] == "failed").sum()) if len(df) else 0
-    n_other = len(df) - n_ok - n_failed
-    timing = _timing(root)
-    parts = [
-        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
-        f"<title>ltlsafe report: {esc(experiment)}</title><style>{_STYLE}</style></head><body>",
-        f"<h1>ltlsafe report: {esc(experiment)}</h1>",
-        f"<p>{esc(str(meta.get('description', '')))}</p>",
-        *(
-            [f"<p><b>Design.</b> {esc(str(design))}</p>"]
-            if (design := (meta.get("report") or {}).get("design"))
-            else []
-        ),
-        f"<p>{n_ok} runs completed, {n_failed} failed, {n_other} incomplete"
-        + (
-            " — <b>quick budget</b> (the sweep file's <code>quick</code> section: fewer seeds, episodes or grid cells, and possibly scaled timesteps; rows name the paper config they stand for)"
-            if meta.get("quick")
-            else ""
-        )
-        + (f"; sweep wall time {timing}" if timing else "")
-        + ".</p>",
-        (
-            f"<p>Reproduce: <code>ltlsafe reproduce {esc(experiment)}{' --quick' if meta.get('quick') else ''}"
-            if is_paper(experiment)
-            else f"<p>Reproduce: <code>ltlsafe sweep SWEEP.yaml{' --quick' if meta.get('quick') else ''}"
-        )
-        + f" --out DIR</code> (the sweep file is <code>configs/{esc(experiment)}.yaml</code>); rebuild this "
-        f"page from the runs with <code>ltlsafe report DIR</code>. Per-run numbers: "
-        f"<code>results.csv</code>; tables: <code>tables.md</code>; the pick: <code>best.json</code>.</p>",
-    ]
-    parts += _claims_html(claims, is_paper(experiment))
-
-    parts.append(
-        "<h2 id='tables'>Tables (the paper's Tables 1–4 layout)</h2>"
-        if is_paper(experiment)
-        else "<h2 id='tables'>Tables</h2>"
-    )
-    parts += [t.html() for t in tables]
-    parts += _verification_html(*verification)
-
-    parts.append("<h2 id='figures'>Figures</h2>")
-    for figure in figures:
-        parts.append(_figure_html(figure))
-
-    parts.append("<h2 id='selection'>Model selection</h2>")
-    parts.append(f"<p><b>Rule.</b> {esc(str(best.get('rule', '')))}</p>")
     chosen = best.get("best")
-    if chosen:
-        parts.append(
-            f"<p><b>Selected:</b> <code>{esc(chosen['run_id'])}</code> — reward {fmt(chosen['reward'])}, "
-            f"{esc(str(best.get('safety_metric')))} {fmt(chosen['safety'])} (source: {esc(chosen['safety_source'])}); "
-            f"threshold {'met' if best.get('threshold_met') else '<b>not met by any Pareto-optimal run</b>'}. "
-            f"Model: <code>{esc(str(chosen.get('model', '')))}</code>. Written to <code>best.json</code>.</p>"
-        )
-    else:
-        parts.append(
-            "<p>No completed run with finite reward and safety values: nothing selected.</p>"
-        )
     front = best.get("pareto_front") or []
-    if front:
-        parts.append(
-            "<table><thead><tr><th>Pareto-optimal run</th><th>mode</th><th>timesteps</th><th>lr</th>"
-            "<th>reward</th><th>safety</th></tr></thead><tbody>"
-        )
-        for entry in front:
-            parts.append(
-                f"<tr><td>{esc(entry['run_id'])}</td><td>{esc(str(entry.get('mode', '')))}</td>"
-                f"<td>{esc(str(entry.get('total_timesteps', '')))}</td><td>{esc(str(entry.get('learning_rate', '')))}</td>"
-                f"<td>{fmt(entry['reward'])}</td><td>{fmt(entry['safety'])}</td></tr>"
-            )
-        parts.append("</tbody></table>")
-
-    parts.append("<h2 id='runs'>Runs</h2>")
-    parts.append(runs_table(df).html() if len(df) else "<p>No runs.</p>")
-    parts.append(
-        f"<p class='note'>Generated by ltlsafe report on "
-        f"{_dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds')}; "
-        "per-run data in results.csv, tables in tables.md.</p></body></html>"
+    note, verification_tables = verification
+    return _environment().get_template(TEMPLATE).render(
+        experiment=experiment,
+        description=str(meta.get("description", "")),
+        design=(meta.get("report") or {}).get("design"),
+        n_ok=n_ok,
+        n_failed=n_failed,
+        n_other=len(df) - n_ok - n_failed,
+        quick=bool(meta.get("quick")),
+        timing=_timing(root),
+        paper=is_paper(experiment),
+        claims=claims,
+        indicative=any(c.indicative for c in claims),
+        full_seeds=FULL_SEEDS,
+        claim_counts={s: sum(c.status == s for c in claims) for s in STATUSES},
+        tables=[t.html() for t in tables],
+        verification_note=note,
+        verification_tables=[t.html() for t in verification_tables],
+        figures=[_figure_context(f) for f in figures],
+        rule=str(best.get("rule", "")),
+        chosen=_chosen_context(chosen) if chosen else None,
+        safety_metric=str(best.get("safety_metric")),
+        threshold_met=bool(best.get("threshold_met")),
+        front=[_front_context(entry) for entry in front],
+        runs_table=runs_table(df).html() if len(df) else "",
+        generated=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     )
-    return "\n".join(parts)
 
 
-def _verification_html(note: str, tables: list[Table]) -> list[str]:
-    """The verification section (nothing when no run has the blocks)."""
-    if not (note or tables):
-        return []
-    head = "<h2 id='verification'>Verification: does the DTMC predict?</h2>"
-    return [head, f"<p>{html.escape(note)}</p>" if note else "", *[t.html() for t in tables]]
-
-
-def _figure_html(figure: Figure) -> str:
-    mime = "image/gif" if figure.path.suffix == ".gif" else "image/png"
-    data = base64.b64encode(figure.path.read_bytes()).decode("ascii")
-    return (
-        f"<figure id='fig-{html.escape(figure.name)}'><h3>{html.escape(figure.title)}</h3>"
-        f"<img alt='{html.escape(figure.title)}' src='data:{mime};base64,{data}'>"
-        f"<figcaption>{html.escape(figure.caption)} <span class='note'>(figures/{html.escape(figure.path.name)})</span>"
-        "</figcaption></figure>"
+@functools.cache
+def _environment() -> jinja2.Environment:
+    return jinja2.Environment(
+        loader=jinja2.PackageLoader("ltlsafe.report", "templates"),
+        autoescape=True,
+        undefined=jinja2.StrictUndefined,  # a misspelt name fails, never renders empty
+        keep_trailing_newline=True,
     )
+
+
+def _figure_context(figure: Figure) -> dict[str, str]:
+    return {
+        "name": figure.name,
+        "title": figure.title,
+        "caption": figure.caption,
+        "file": figure.path.name,
+        "mime": "image/gif" if figure.path.suffix == ".gif" else "image/png",
+        "data": base64.b64encode(figure.path.read_bytes()).decode("ascii"),
+    }
+
+
+def _chosen_context(chosen: dict[str, Any]) -> dict[str, str]:
+    return {
+        "run_id": str(chosen["run_id"]),
+        "reward": fmt(chosen["reward"]),
+        "safety": fmt(chosen["safety"]),
+        "safety_source": str(chosen["safety_source"]),
+        "model": str(chosen.get("model", "")),
+    }
+
+
+def _front_context(entry: dict[str, Any]) -> dict[str, str]:
+    return {
+        "run_id": str(entry["run_id"]),
+        "mode": str(entry.get("mode", "")),
+        "total_timesteps": str(entry.get("total_timesteps", "")),
+        "learning_rate": str(entry.get("learning_rate", "")),
+        "reward": fmt(entry["reward"]),
+        "safety": fmt(entry["safety"]),
+    }
 
 
 def choose_best(

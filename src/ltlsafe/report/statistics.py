@@ -10,9 +10,14 @@ training must be tested against.
   so config effects (more timesteps, fewer steps) cannot masquerade as a mode effect. The
   effect's 95 % CI is a stratified bootstrap (runs resampled within config and mode).
 * :func:`welch` — one config against another: a one-sided Welch t-test and the Welch CI of
-  the difference of means.
+  the difference of means (:func:`scipy.stats.ttest_ind`).
 * :func:`spearman_trend` — "the value falls (rises) with timesteps": Spearman's ρ over the
-  runs, a one-sided p-value by permuting the values over the runs, a bootstrap CI of ρ.
+  runs, a one-sided p-value by permuting the values over the runs
+  (:func:`scipy.stats.permutation_test`, exact for few runs), a bootstrap CI of ρ
+  (:func:`scipy.stats.bootstrap`).
+
+The stratified permutation test and its stratified bootstrap are written here: SciPy's
+resampling functions permute or resample one sample or pairs, not within strata.
 
 Every function returns a :class:`TestResult` with both one-sided p-values, so a caller can
 say "reproduced" (significant as claimed), "contradicted" (significant against) or
@@ -23,6 +28,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -156,24 +162,29 @@ def _all_assignments(
 
 
 def welch(a: Sequence[float], b: Sequence[float], *, lower: bool) -> TestResult:
-    """Is the mean of ``a`` lower (``lower=True``) or higher than the mean of ``b``?"""
+    """Is the mean of ``a`` lower (``lower=True``) or higher than the mean of ``b``?
+
+    :func:`scipy.stats.ttest_ind` with ``equal_var=False`` (p-values and the Welch CI of
+    the difference); when both sides are constant the answer is certain and says so.
+    """
     x, y = np.asarray(a, float), np.asarray(b, float)
     x, y = x[np.isfinite(x)], y[np.isfinite(y)]
     if len(x) < 2 or len(y) < 2:
         return _empty("one-sided Welch t-test: needs ≥ 2 runs on each side")
     diff = float(x.mean() - y.mean())
-    vx, vy = x.var(ddof=1) / len(x), y.var(ddof=1) / len(y)
-    if vx + vy == 0:
+    if x.var() + y.var() == 0:  # scipy has no t here; the difference is exact
         p_less = 0.0 if diff < 0 else 1.0
         p_greater = 0.0 if diff > 0 else 1.0
         t, ci = (math.copysign(math.inf, diff) if diff else 0.0), (diff, diff)
     else:
-        t = diff / math.sqrt(vx + vy)
-        dof = (vx + vy) ** 2 / (vx**2 / (len(x) - 1) + vy**2 / (len(y) - 1))
-        p_less = float(scipy_stats.t.cdf(t, dof))
-        p_greater = float(scipy_stats.t.sf(t, dof))
-        half = float(scipy_stats.t.ppf(0.975, dof)) * math.sqrt(vx + vy)
-        ci = (diff - half, diff + half)
+        result = scipy_stats.ttest_ind(x, y, equal_var=False)
+        t = float(result.statistic)
+        p_less = float(scipy_stats.ttest_ind(x, y, equal_var=False, alternative="less").pvalue)
+        p_greater = float(
+            scipy_stats.ttest_ind(x, y, equal_var=False, alternative="greater").pvalue
+        )
+        low, high = result.confidence_interval(0.95)
+        ci = (float(low), float(high))
     return TestResult(
         test=f"one-sided Welch t-test, α = {ALPHA}; effect = difference of means, Welch 95 % CI",
         statistic=float(t),
@@ -188,24 +199,47 @@ def welch(a: Sequence[float], b: Sequence[float], *, lower: bool) -> TestResult:
 def spearman_trend(
     x: Sequence[float], y: Sequence[float], *, sign: int, seed: int = 0
 ) -> TestResult:
-    """Does ``y`` fall (``sign=-1``) or rise (``sign=+1``) with ``x``? One point per run."""
+    """Does ``y`` fall (``sign=-1``) or rise (``sign=+1``) with ``x``? One point per run.
+
+    The p-values are :func:`scipy.stats.permutation_test` over pairings (exact when the
+    runs are few); the CI of ρ is the percentile interval of :func:`scipy.stats.bootstrap`
+    over runs, leaving out resamples whose ranks are constant (they have no ρ).
+    """
     xs, ys = np.asarray(x, float), np.asarray(y, float)
     keep = np.isfinite(xs) & np.isfinite(ys)
     xs, ys = xs[keep], ys[keep]
     if len(set(xs.tolist())) < 3 or len(ys) < 4 or np.ptp(ys) == 0:
         return _empty("Spearman trend test: needs ≥ 3 distinct timesteps and varying values")
     rho = float(scipy_stats.spearmanr(xs, ys).statistic)
+    rx = scipy_stats.rankdata(xs)
+
+    def rho_of(values: np.ndarray, axis: int = -1) -> np.ndarray:
+        ranks = scipy_stats.rankdata(values, axis=axis)
+        return _row_pearson(np.broadcast_to(rx, ranks.shape), ranks)
+
+    def rho_of_pairs(a: np.ndarray, b: np.ndarray, axis: int = -1) -> np.ndarray:
+        return _row_pearson(
+            scipy_stats.rankdata(a, axis=axis), scipy_stats.rankdata(b, axis=axis)
+        )
+
     rng = np.random.default_rng(seed)
-    rx, ry = scipy_stats.rankdata(xs), scipy_stats.rankdata(ys)
-    # Spearman's ρ is Pearson's r of the ranks: permute the y ranks, all draws at once.
-    order = np.argsort(rng.random((_PERMUTATIONS, len(ry))), axis=1)
-    null = _row_pearson(np.broadcast_to(rx, order.shape), ry[order])
-    p_rise, p_fall = float(np.mean(null >= rho - 1e-12)), float(np.mean(null <= rho + 1e-12))
-    idx = rng.integers(0, len(xs), (_BOOTSTRAP, len(xs)))
-    boot = _row_pearson(
-        scipy_stats.rankdata(xs[idx], axis=1), scipy_stats.rankdata(ys[idx], axis=1)
+    p_rise, p_fall = (
+        float(
+            scipy_stats.permutation_test(
+                (ys,), rho_of, permutation_type="pairings", vectorized=True,
+                n_resamples=_PERMUTATIONS, alternative=side, rng=rng,
+            ).pvalue
+        )  # fmt: skip
+        for side in ("greater", "less")
     )
-    boot = boot[np.isfinite(boot)]  # resamples with a constant side have no ρ
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        # A resample with constant ranks has no ρ: expected, and left out below.
+        warnings.simplefilter("ignore", scipy_stats.DegenerateDataWarning)
+        boot = scipy_stats.bootstrap(
+            (xs, ys), rho_of_pairs, paired=True, vectorized=True, n_resamples=_BOOTSTRAP,
+            method="percentile", rng=rng,
+        ).bootstrap_distribution  # fmt: skip
+    boot = boot[np.isfinite(boot)]
     ci = (
         (float(np.percentile(boot, 2.5)), float(np.percentile(boot, 97.5)))
         if boot.size
@@ -226,12 +260,12 @@ def spearman_trend(
 
 
 def _row_pearson(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Pearson's r of each row pair (NaN for a constant row)."""
-    a = a - a.mean(axis=1, keepdims=True)
-    b = b - b.mean(axis=1, keepdims=True)
-    denominator = np.sqrt((a * a).sum(axis=1) * (b * b).sum(axis=1))
+    """Pearson's r of each row pair along the last axis (NaN for a constant row)."""
+    a = a - a.mean(axis=-1, keepdims=True)
+    b = b - b.mean(axis=-1, keepdims=True)
+    denominator = np.sqrt((a * a).sum(axis=-1) * (b * b).sum(axis=-1))
     with np.errstate(invalid="ignore", divide="ignore"):
-        out: np.ndarray = (a * b).sum(axis=1) / denominator
+        out: np.ndarray = (a * b).sum(axis=-1) / denominator
     return out
 
 
