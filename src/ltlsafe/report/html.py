@@ -139,31 +139,35 @@ def render_html(
     chosen = best.get("best")
     front = best.get("pareto_front") or []
     note, verification_tables = verification
-    return _environment().get_template(TEMPLATE).render(
-        experiment=experiment,
-        description=str(meta.get("description", "")),
-        design=(meta.get("report") or {}).get("design"),
-        n_ok=n_ok,
-        n_failed=n_failed,
-        n_other=len(df) - n_ok - n_failed,
-        quick=bool(meta.get("quick")),
-        timing=_timing(root),
-        paper=is_paper(experiment),
-        claims=claims,
-        indicative=any(c.indicative for c in claims),
-        full_seeds=FULL_SEEDS,
-        claim_counts={s: sum(c.status == s for c in claims) for s in STATUSES},
-        tables=[t.html() for t in tables],
-        verification_note=note,
-        verification_tables=[t.html() for t in verification_tables],
-        figures=[_figure_context(f) for f in figures],
-        rule=str(best.get("rule", "")),
-        chosen=_chosen_context(chosen) if chosen else None,
-        safety_metric=str(best.get("safety_metric")),
-        threshold_met=bool(best.get("threshold_met")),
-        front=[_front_context(entry) for entry in front],
-        runs_table=runs_table(df).html() if len(df) else "",
-        generated=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+    return (
+        _environment()
+        .get_template(TEMPLATE)
+        .render(
+            experiment=experiment,
+            description=str(meta.get("description", "")),
+            design=(meta.get("report") or {}).get("design"),
+            n_ok=n_ok,
+            n_failed=n_failed,
+            n_other=len(df) - n_ok - n_failed,
+            quick=bool(meta.get("quick")),
+            timing=_timing(root),
+            paper=is_paper(experiment),
+            claims=claims,
+            indicative=any(c.indicative for c in claims),
+            full_seeds=FULL_SEEDS,
+            claim_counts={s: sum(c.status == s for c in claims) for s in STATUSES},
+            tables=[t.html() for t in tables],
+            verification_note=note,
+            verification_tables=[t.html() for t in verification_tables],
+            figures=[_figure_context(f) for f in figures],
+            rule=str(best.get("rule", "")),
+            chosen=_chosen_context(chosen) if chosen else None,
+            safety_metric=str(best.get("safety_metric")),
+            threshold_met=bool(best.get("threshold_met")),
+            front=[_front_context(entry) for entry in front],
+            runs_table=runs_table(df).html() if len(df) else "",
+            generated=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        )
     )
 
 

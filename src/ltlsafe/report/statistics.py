@@ -218,16 +218,19 @@ def spearman_trend(
         return _row_pearson(np.broadcast_to(rx, ranks.shape), ranks)
 
     def rho_of_pairs(a: np.ndarray, b: np.ndarray, axis: int = -1) -> np.ndarray:
-        return _row_pearson(
-            scipy_stats.rankdata(a, axis=axis), scipy_stats.rankdata(b, axis=axis)
-        )
+        return _row_pearson(scipy_stats.rankdata(a, axis=axis), scipy_stats.rankdata(b, axis=axis))
 
     rng = np.random.default_rng(seed)
     p_rise, p_fall = (
         float(
             scipy_stats.permutation_test(
-                (ys,), rho_of, permutation_type="pairings", vectorized=True,
-                n_resamples=_PERMUTATIONS, alternative=side, rng=rng,
+                (ys,),
+                rho_of,
+                permutation_type="pairings",
+                vectorized=True,
+                n_resamples=_PERMUTATIONS,
+                alternative=side,
+                rng=rng,
             ).pvalue
         )  # fmt: skip
         for side in ("greater", "less")

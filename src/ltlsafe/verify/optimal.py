@@ -52,6 +52,7 @@ from ltlsafe.errors import ConfigError
 from ltlsafe.verify.check import check
 from ltlsafe.verify.dtmc import DTMC
 from ltlsafe.verify.product import ExplicitMDP, ProductMDP, build_product
+from ltlsafe.verify.summary import table
 
 __all__ = [
     "OptimalReport",
@@ -494,8 +495,9 @@ def format_report(report: OptimalReport) -> str:
         f"model states {report.sizes['model_states']}, product states "
         f"{report.sizes['product_states']}; expected totals below are undiscounted, until the "
         "episode ends",
-        "  ".join(f"{h:>12}" for h in head),
     ]
+    rows = [head]
+    none: list[str] = []
     named = (
         ("unconstrained", report.unconstrained),
         ("safe", report.safe),
@@ -503,13 +505,13 @@ def format_report(report: OptimalReport) -> str:
     )
     for name, row in named:
         if row is None:
-            lines.append(
-                f"{name:>12}  no policy avoids a violation with probability 1 from the start"
-            )
+            none.append(f"{name}: no policy avoids a violation with probability 1 from the start")
             continue
         cells = [row.steps, *row.totals.values(), row.p_violation, row.p_done]
         cells += [row.p_done_within_horizon, row.discounted_return]
-        lines.append("  ".join([f"{name:>12}", *(f"{_fmt(c):>12}" for c in cells)]))
+        rows.append([name, *(_fmt(c) for c in cells)])
+    lines += table(rows, right=range(1, len(head)))
+    lines += none
     lo, hi = report.p_violation_range
     lines.append(f"P(violation) over every reward-optimal policy (ties): {lo:.6g} .. {hi:.6g}")
     if report.safe is not None and 0 < report.unconstrained.steps < math.inf:

@@ -6,6 +6,7 @@ typed loosely so this module does not import the pipeline that imports it).
 
 from __future__ import annotations
 
+import io
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -22,10 +23,23 @@ def fmt(v: Any) -> str:
     return str(v)
 
 
-def table(rows: Sequence[Sequence[str]]) -> list[str]:
-    """Left-aligned columns, two spaces apart."""
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    return ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
+def table(rows: Sequence[Sequence[str]], *, right: Sequence[int] = ()) -> list[str]:
+    """Columns two spaces apart, left-aligned (those in ``right`` right-aligned): plain
+    text lines drawn by :class:`rich.table.Table`, never wrapped, no colour or markup."""
+    from rich.console import Console
+    from rich.table import Table
+
+    grid = Table(box=None, show_header=False, pad_edge=False, padding=(0, 1), show_edge=False)
+    for i in range(len(rows[0])):
+        grid.add_column(justify="right" if i in right else "left", no_wrap=True)
+    for row in rows:
+        grid.add_row(*row)
+    out = io.StringIO()
+    console = Console(
+        file=out, width=1_000_000, color_system=None, markup=False, highlight=False, emoji=False
+    )
+    console.print(grid)
+    return [line.rstrip() for line in out.getvalue().splitlines()]
 
 
 def format_summary(report: Any) -> str:
