@@ -31,9 +31,10 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from ltlsafe.verify import DTMC, check, prism_files
-from ltlsafe.verify.backends import storm as storm_backend
+from ltlsafe.verify import DTMC, check
 from ltlsafe.verify.check import resolve_all
+from ltlsafe.verify.check.backends import storm as storm_backend
+from ltlsafe.verify.model import prism_io
 
 PROPERTY = 'R{"steps"}=? [F "done"]'
 
@@ -74,7 +75,7 @@ def text_route(d: DTMC) -> tuple[float, float, float, float]:
     with tempfile.TemporaryDirectory() as tmp:
         pm = os.path.join(tmp, "chain.pm")
         t0 = time.perf_counter()
-        prism_files.write_prism_language(d, pm)
+        prism_io.write_prism_language(d, pm)
         t1 = time.perf_counter()
         program = stormpy.parse_prism_program(pm)
         model = stormpy.build_model(program)
@@ -146,7 +147,7 @@ def prism_vs_storm(sizes: list[int]) -> None:
     import re
     import subprocess
 
-    from ltlsafe.verify.backends import prism as prism_backend
+    from ltlsafe.verify.check.backends import prism as prism_backend
 
     print("\n(d) PRISM explicit engine vs Storm from arrays (expected steps, P[F<=20], P[G])")
     exe = prism_backend.prism_executable()
@@ -193,9 +194,9 @@ def explicit_io(n: int) -> None:
     d = random_chain(n, seed=2)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        files = prism_files.write_prism_explicit(d, os.path.join(tmp, "m"))
+        files = prism_io.write_prism_explicit(d, os.path.join(tmp, "m"))
         t1 = time.perf_counter()
-        back = prism_files.read_prism_explicit(files.tra, files.lab, files.srew)
+        back = prism_io.read_prism_explicit(files.tra, files.lab, files.srew)
         t2 = time.perf_counter()
     assert back.equals(d)
     print(

@@ -88,7 +88,7 @@ def monitor_curve(spec: str, ns: Sequence[int]) -> tuple[Curve, float]:
 
 def dtmc_curve(sizes: Sequence[int]) -> list[dict[str, float]]:
     from bench_verify import serving_like_trajectories
-    from ltlsafe.verify.from_trajectories import build_dtmc_from_trajectories
+    from ltlsafe.verify.build.from_trajectories import build_dtmc_from_trajectories
 
     rows = []
     for n in sizes:
@@ -125,7 +125,7 @@ def _uniform(obs: np.ndarray) -> np.ndarray:
 
 def induced_curve(configs: Sequence[dict[str, int]]) -> list[dict[str, Any]]:
     from ltlsafe.envs.nuclear.model import NuclearPlantModel
-    from ltlsafe.verify.induced import build_induced_dtmc
+    from ltlsafe.verify.build.induced import build_induced_dtmc
 
     rows = []
     for i, options in enumerate(configs):

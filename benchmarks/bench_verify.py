@@ -122,7 +122,7 @@ def dict_loop_build(df: pd.DataFrame) -> tuple[sp.csr_array, np.ndarray, np.ndar
 
 
 def bench_construction(n_steps: int) -> None:
-    from ltlsafe.verify.from_trajectories import build_dtmc_from_trajectories
+    from ltlsafe.verify.build.from_trajectories import build_dtmc_from_trajectories
 
     df = serving_like_trajectories(n_steps)
     print(f"## DTMC construction: {len(df):,} steps, exact abstraction")
@@ -169,7 +169,7 @@ def bench_induced(scaled: bool, model_path: str | None) -> None:
 
     import ltlsafe.envs  # noqa: F401  (registers the environment ids)
     from ltlsafe.envs.nuclear.model import NuclearPlantModel
-    from ltlsafe.verify.induced import build_induced_dtmc, sb3_policy
+    from ltlsafe.verify.build.induced import build_induced_dtmc, sb3_policy
 
     torch.set_num_threads(1)
     if model_path:

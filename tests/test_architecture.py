@@ -25,13 +25,14 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("envs",),
     ("safety",),
     ("train",),
+    ("mdp",),
     ("verify",),
     ("report",),
     ("experiments",),
     ("cli", "testing"),
 )
 RANK = {name: i for i, layer in enumerate(LAYERS) for name in layer}
-GENERIC = ("safety", "train", "verify")
+GENERIC = ("safety", "train", "mdp", "verify")
 #: Words that would name one environment in generic code.
 ENVIRONMENT_WORDS = {
     "serving",
@@ -44,6 +45,8 @@ ENVIRONMENT_WORDS = {
 }
 MAX_MODULE_LINES = 600
 MAX_FUNCTION_LINES = 100
+#: Modules and sub-packages at the top level of any package (beyond that, group by stage).
+MAX_PACKAGE_ENTRIES = 15
 
 
 def _modules() -> dict[str, Path]:
@@ -151,3 +154,20 @@ def test_modules_and_functions_are_short(module: str) -> None:
         and node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES
     ]
     assert not long, f"{path}: functions over {MAX_FUNCTION_LINES} lines: {long}"
+
+
+def test_no_package_has_more_than_fifteen_entries() -> None:
+    crowded = []
+    for init in PACKAGE.rglob("__init__.py"):
+        folder = init.parent
+        entries = [p for p in folder.iterdir() if p.suffix == ".py" and p.name != "__init__.py"]
+        entries += [p for p in folder.iterdir() if (p / "__init__.py").is_file()]
+        if len(entries) > MAX_PACKAGE_ENTRIES:
+            crowded.append(f"{folder.relative_to(PACKAGE.parent)}: {len(entries)}")
+    assert not crowded, f"packages over {MAX_PACKAGE_ENTRIES} modules: {crowded}"
+
+
+def test_verify_is_grouped_by_stage() -> None:
+    verify = PACKAGE / "verify"
+    stages = {p.name for p in verify.iterdir() if (p / "__init__.py").is_file()}
+    assert {"model", "build", "properties", "check", "sampling"} <= stages

@@ -86,7 +86,7 @@ class CorridorCore:
 
 
 class CorridorModel:
-    """The exact model (the induced-DTMC contract of ``ltlsafe.verify.induced``)."""
+    """The exact model (the induced-DTMC contract of ``ltlsafe.verify.build.induced``)."""
 
     actions = [(0,), (1,)]
     n_index = LENGTH + 1

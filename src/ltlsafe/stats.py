@@ -5,7 +5,7 @@
   (good coverage also near 0 and 1: P(no collision), completion);
 * :func:`describe_mean` / :func:`describe_rate` — the JSON form of both in ``eval/summary.json``.
 
-Interval-DTMC bounds, which need a model checker, live in :mod:`ltlsafe.verify.intervals`.
+Interval-DTMC bounds, which need a model checker, live in :mod:`ltlsafe.verify.check.intervals`.
 """
 
 from __future__ import annotations

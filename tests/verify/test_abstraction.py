@@ -8,8 +8,8 @@ import pytest
 
 from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.testing import synthetic_random_walk
-from ltlsafe.verify import abstraction as abstraction_module
-from ltlsafe.verify.abstraction import factorize_rows, parse_abstraction
+from ltlsafe.verify.build import abstraction as abstraction_module
+from ltlsafe.verify.build.abstraction import factorize_rows, parse_abstraction
 
 
 def _dict_codes(rows: list[tuple]) -> np.ndarray:

@@ -17,8 +17,9 @@ import scipy.sparse as sp
 from chains import PROPERTIES, agree, random_dtmcs
 from hypothesis import HealthCheck, given, settings
 
-from ltlsafe.verify import DTMC, check, prism_files
-from ltlsafe.verify.backends import storm as storm_backend
+from ltlsafe.verify import DTMC, check
+from ltlsafe.verify.check.backends import storm as storm_backend
+from ltlsafe.verify.model import prism_io
 
 stormpy = pytest.importorskip("stormpy")
 
@@ -107,7 +108,7 @@ def test_prism_language_export_parses_in_stormpy_with_same_values(dtmc):
     props = ['P=? [F "done"]', 'P=? ["a" U<=3 "b"]', 'R{"steps"}=? [F "done"]', 'R{"r"}=? [C<=4]']
     with tempfile.TemporaryDirectory() as tmp:
         pm = os.path.join(tmp, "chain.pm")
-        prism_files.write_prism_language(d, pm, os.path.join(tmp, "chain.props"), props)
+        prism_io.write_prism_language(d, pm, os.path.join(tmp, "chain.props"), props)
         program = stormpy.parse_prism_program(pm)
     model = stormpy.build_model(program)  # no properties given: every label and reward kept
     assert model.nr_states == d.restrict_reachable().n_states

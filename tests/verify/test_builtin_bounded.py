@@ -14,9 +14,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ltlsafe.cli import main
-from ltlsafe.verify import DTMC, check, prism_files
-from ltlsafe.verify.backends import builtin
-from ltlsafe.verify.backends.builtin import SolverError
+from ltlsafe.verify import DTMC, check
+from ltlsafe.verify.check.backends import builtin
+from ltlsafe.verify.check.backends.builtin import SolverError
+from ltlsafe.verify.model import prism_io
 
 HUGE = 100_000_000
 
@@ -113,7 +114,7 @@ def test_the_issue_example_answers(tmp_path, capsys) -> None:
     argv = ["mc", "--tra", str(tra), "--lab", str(lab), "--backend", "builtin"]
     assert main([*argv, "--prop", f'P=? [F<={HUGE} "done"]']) == 0
     assert float(capsys.readouterr().out) == 1.0
-    d = prism_files.read_prism_explicit(tra, lab)
+    d = prism_io.read_prism_explicit(tra, lab)
     assert check(d, [f'P=? [F<={HUGE} "done"]'], backend="storm") == [1.0]
 
 
@@ -131,7 +132,7 @@ def test_values_that_never_settle_are_refused_past_the_limit(
     assert check(d, ['R{"r"}=? [C<=500]'], backend="builtin") == [250.0]  # within the limit
     with pytest.raises(SolverError, match=r"C<=k with k = 501: the values still change after 500"):
         check(d, ['R{"r"}=? [C<=501]'], backend="builtin")
-    files = prism_files.write_prism_explicit(d, tmp_path / "cycle")
+    files = prism_io.write_prism_explicit(d, tmp_path / "cycle")
     argv = ["mc", "--tra", str(files.tra), "--lab", str(files.lab), "--backend", "builtin"]
     argv += ["--srew", str(files.srew["r"]), "--prop", "R=? [C<=100000]"]
     assert main(argv) == 2

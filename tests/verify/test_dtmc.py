@@ -7,8 +7,9 @@ import pytest
 import scipy.sparse as sp
 
 from ltlsafe.errors import LtlsafeError
-from ltlsafe.verify import DTMC, check, prism_files
-from ltlsafe.verify.dtmc import DTMCError
+from ltlsafe.verify import DTMC, check
+from ltlsafe.verify.model import prism_io
+from ltlsafe.verify.model.dtmc import DTMCError
 
 
 def chain(initial=(1.0, 0.0, 0.0, 0.0)) -> DTMC:
@@ -84,10 +85,10 @@ def test_restrict_reachable_renumbers_and_keeps_values():
 
 def test_explicit_files_round_trip(tmp_path):
     d = chain(initial=(0.5, 0.5, 0.0, 0.0))
-    files = prism_files.write_prism_explicit(d, tmp_path / "m")
+    files = prism_io.write_prism_explicit(d, tmp_path / "m")
     assert files.tra.read_text().splitlines()[0] == "4 6"
     assert files.lab.read_text().splitlines()[0] == '0="init" 1="done" 2="odd"'
-    back = prism_files.read_prism_explicit(files.tra, files.lab, list(files.srew.values()))
+    back = prism_io.read_prism_explicit(files.tra, files.lab, list(files.srew.values()))
     assert back.equals(d)
     assert set(back.rewards) == {"steps", "cost"}
 
@@ -97,32 +98,32 @@ def test_round_trip_is_bit_exact_on_awkward_floats(tmp_path):
     m = rng.random((6, 6))
     m /= m.sum(axis=1, keepdims=True)
     d = DTMC(m, np.eye(6)[0], {"a": rng.random(6) < 0.5}, {"r": rng.random(6) / 3})
-    files = prism_files.write_prism_explicit(d, tmp_path / "x")
-    back = prism_files.read_prism_explicit(files.tra, files.lab, files.srew)
+    files = prism_io.write_prism_explicit(d, tmp_path / "x")
+    back = prism_io.read_prism_explicit(files.tra, files.lab, files.srew)
     assert back.equals(d, atol=0.0)
 
 
 def test_prism_files_texts_are_what_is_written(tmp_path):
     d = chain(initial=(0.5, 0.5, 0.0, 0.0))
-    files = prism_files.write_prism_explicit(d, tmp_path / "f")
-    assert prism_files.tra_text(d) == files.tra.read_text()
-    assert prism_files.lab_text(d) == files.lab.read_text()
-    back = prism_files.read_prism_explicit(files.tra, files.lab, files.srew)
+    files = prism_io.write_prism_explicit(d, tmp_path / "f")
+    assert prism_io.tra_text(d) == files.tra.read_text()
+    assert prism_io.lab_text(d) == files.lab.read_text()
+    back = prism_io.read_prism_explicit(files.tra, files.lab, files.srew)
     assert type(back) is DTMC and back.equals(d)
-    prism_files.write_prism_language(d, tmp_path / "f.pm", tmp_path / "f.props", ['P=? [F "done"]'])
-    assert (tmp_path / "f.pm").read_text() == prism_files.to_prism_language(d)
+    prism_io.write_prism_language(d, tmp_path / "f.pm", tmp_path / "f.props", ['P=? [F "done"]'])
+    assert (tmp_path / "f.pm").read_text() == prism_io.to_prism_language(d)
     assert (tmp_path / "f.props").read_text() == 'P=? [F "done"]\n'
 
 
 def test_non_uniform_initial_needs_a_start_state(tmp_path):
     d = chain(initial=(0.25, 0.75, 0, 0))
     with pytest.raises(DTMCError, match="with_start_state"):
-        prism_files.write_prism_explicit(d, tmp_path / "m")
+        prism_io.write_prism_explicit(d, tmp_path / "m")
     s = d.with_start_state()
     assert s.n_states == 5 and s.initial_states.tolist() == [0]
     props = ['R{"steps"}=? [F "done"]', 'P=? [F "odd"]', 'R{"cost"}=? [F "done"]']
     assert np.allclose(check(s, props, "builtin"), check(d, props, "builtin"), rtol=1e-12)
-    prism_files.write_prism_explicit(s, tmp_path / "m")  # now writable
+    prism_io.write_prism_explicit(s, tmp_path / "m")  # now writable
 
 
 @pytest.mark.parametrize(
@@ -144,13 +145,13 @@ def test_bad_explicit_files_name_the_file_and_line(tmp_path, tra, lab, message):
     (tmp_path / "m.tra").write_text(tra)
     (tmp_path / "m.lab").write_text(lab)
     with pytest.raises(DTMCError) as info:
-        prism_files.read_prism_explicit(tmp_path / "m.tra", tmp_path / "m.lab")
+        prism_io.read_prism_explicit(tmp_path / "m.tra", tmp_path / "m.lab")
     assert message in str(info.value)
 
 
 def test_missing_file_is_a_clean_error(tmp_path):
     with pytest.raises(DTMCError, match="cannot read"):
-        prism_files.read_prism_explicit(tmp_path / "none.tra", tmp_path / "none.lab")
+        prism_io.read_prism_explicit(tmp_path / "none.tra", tmp_path / "none.lab")
 
 
 def test_srew_without_header_is_named_from_file_name(tmp_path):
@@ -158,7 +159,7 @@ def test_srew_without_header_is_named_from_file_name(tmp_path):
     (tmp_path / "m.lab").write_text('0="init" 1="done" 2="deadlock"\n0: 0\n1: 1\n')
     (tmp_path / "m.battery.srew").write_text("2 1\n0 2.5\n")
     (tmp_path / "plain.srew").write_text("2 1\n0 1\n")
-    d = prism_files.read_prism_explicit(
+    d = prism_io.read_prism_explicit(
         tmp_path / "m.tra",
         tmp_path / "m.lab",
         [tmp_path / "m.battery.srew", tmp_path / "plain.srew"],
@@ -169,7 +170,7 @@ def test_srew_without_header_is_named_from_file_name(tmp_path):
 
 
 def test_prism_language_export_is_readable():
-    text = prism_files.to_prism_language(chain())
+    text = prism_io.to_prism_language(chain())
     assert "dtmc" in text and "s : [0..3] init 0;" in text
     assert "[] s=0 -> 0.25 : (s'=1) + 0.75 : (s'=2);" in text
     assert 'label "done" = s=3;' in text
@@ -187,15 +188,15 @@ def test_import_does_not_load_stormpy():
 
 def test_srew_without_headers_keeps_names_through_file_names(tmp_path):
     d = chain()
-    files = prism_files.write_prism_explicit(d, tmp_path / "m", headers=False)
+    files = prism_io.write_prism_explicit(d, tmp_path / "m", headers=False)
     assert not files.srew["cost"].read_text().startswith("#")
-    back = prism_files.read_prism_explicit(files.tra, files.lab, list(files.srew.values()))
+    back = prism_io.read_prism_explicit(files.tra, files.lab, list(files.srew.values()))
     assert back.equals(d)
 
 
 def test_prism_language_writer_writes_props_file(tmp_path):
     props = ['R{"steps"}=? [ F "done" ]', 'P=? [ G !"odd" ]']
-    prism_files.write_prism_language(chain(), tmp_path / "m.pm", tmp_path / "m.props", props)
+    prism_io.write_prism_language(chain(), tmp_path / "m.pm", tmp_path / "m.props", props)
     assert (tmp_path / "m.props").read_text().splitlines() == props
     assert (tmp_path / "m.pm").read_text().startswith("// Generated by ltlsafe")
 
@@ -203,7 +204,7 @@ def test_prism_language_writer_writes_props_file(tmp_path):
 def test_all_zero_reward_still_gives_a_valid_rewards_block():
     stormpy = pytest.importorskip("stormpy")
     d = DTMC(np.eye(2), [1, 0], {"done": [0, 1]}, {"zero": [0, 0]})
-    text = prism_files.to_prism_language(d)
+    text = prism_io.to_prism_language(d)
     assert 'rewards "zero"\n  true : 0;\nendrewards' in text
     import tempfile
 

@@ -20,10 +20,10 @@ from ltlsafe.stats import proportion_ci
 from ltlsafe.train import TrainConfig
 from ltlsafe.train.evaluate import evaluate, write_baseline_config
 from ltlsafe.verify import check
-from ltlsafe.verify.from_trajectories import build_dtmc_from_trajectories
-from ltlsafe.verify.properties_default import spec_property
-from ltlsafe.verify.trace_check import episode_values, episodes_of
-from ltlsafe.verify.validation import GENERIC_CANDIDATES
+from ltlsafe.verify.build.from_trajectories import build_dtmc_from_trajectories
+from ltlsafe.verify.properties.defaults import spec_property
+from ltlsafe.verify.properties.trace_check import episode_values, episodes_of
+from ltlsafe.verify.sampling.validation import GENERIC_CANDIDATES
 
 FROZEN_LAKE = {
     "env": "gym:FrozenLake-v1",

@@ -10,8 +10,8 @@ import pytest
 from ltlsafe.errors import LtlsafeError
 from ltlsafe.testing import SYNTHETIC_REWARDS, SYNTHETIC_SAFETY_LABELS, synthetic_random_walk
 from ltlsafe.verify import check
-from ltlsafe.verify.from_trajectories import build_dtmc_from_trajectories as build_any
-from ltlsafe.verify.from_trajectories import prism_label_name
+from ltlsafe.verify.build.from_trajectories import build_dtmc_from_trajectories as build_any
+from ltlsafe.verify.build.from_trajectories import prism_label_name
 
 END = '("done" | "cut")'
 STEPS = f'R{{"steps"}}=? [F {END}]'

@@ -10,7 +10,7 @@ import pytest
 from ltlsafe.envs.nuclear.profile import NUCLEAR
 from ltlsafe.stats import mean_ci, proportion_ci
 from ltlsafe.verify import check
-from ltlsafe.verify.induced import (
+from ltlsafe.verify.build.induced import (
     InducedError,
     TransitionModel,
     build_induced_dtmc,
@@ -222,7 +222,7 @@ def test_sb3_adapter_matches_the_policy_distribution():
 
     import ltlsafe.envs  # noqa: F401  (registers the environment ids)
     from ltlsafe.envs.nuclear.model import NuclearPlantModel
-    from ltlsafe.verify.induced import sb3_policy
+    from ltlsafe.verify.build.induced import sb3_policy
 
     torch.set_num_threads(1)
     env = gym.make("ltlsafe/NuclearPlant-v0")

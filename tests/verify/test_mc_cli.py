@@ -5,8 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ltlsafe.verify import DTMC, prism_files
-from ltlsafe.verify.mc_command import format_value, main
+from ltlsafe.cli import main as cli_main
+from ltlsafe.verify import DTMC
+from ltlsafe.verify.commands import format_value
+from ltlsafe.verify.model import prism_io
+
+
+def main(argv: list[str]) -> int:
+    """``ltlsafe mc ARGV``."""
+    return cli_main(["mc", *argv])
 
 
 @pytest.fixture
@@ -46,7 +53,7 @@ def test_mc_prints_inf(files, tmp_path, capsys):
 def test_mc_on_files_written_by_the_dtmc_writer(tmp_path, capsys):
     m = np.array([[0.0, 0.5, 0.5], [0, 0, 1], [0, 0, 1]])
     d = DTMC(m, [1, 0, 0], {"done": [0, 0, 1]}, {"steps": [1, 1, 0], "battery": [2, 0.5, 0]})
-    f = prism_files.write_prism_explicit(d, tmp_path / "chain")
+    f = prism_io.write_prism_explicit(d, tmp_path / "chain")
     argv = ["--tra", str(f.tra), "--lab", str(f.lab)]
     for path in f.srew.values():
         argv += ["--srew", str(path)]
@@ -99,7 +106,6 @@ def test_format_value():
 
 def test_mc_through_the_ltlsafe_entry_point(files, capsys):
     from ltlsafe.cli import build_parser
-    from ltlsafe.cli import main as cli_main
 
     choices = build_parser()._subparsers._group_actions[0].choices  # type: ignore[union-attr]
     if "mc" not in choices:

@@ -8,9 +8,14 @@ from pathlib import Path
 
 import pytest
 
-from ltlsafe.verify.mc_command import main
+from ltlsafe.cli import main as cli_main
 
 LAB = '0="init" 1="done"\n0: 0\n1: 1\n'
+
+
+def main(argv: list[str]) -> int:
+    """``ltlsafe mc ARGV``."""
+    return cli_main(["mc", *argv])
 
 
 def _run(tmp_path: Path, tra: str, lab: str = LAB, prop: str = 'P=? [F "done"]') -> list[str]:
@@ -49,8 +54,8 @@ def test_the_huge_header_is_refused_under_a_small_memory_limit(tmp_path) -> None
         "import resource, sys\n"
         "limit = 1536 * 2**20\n"
         "resource.setrlimit(resource.RLIMIT_AS, (limit, limit))\n"
-        "from ltlsafe.verify.mc_command import main\n"
-        "sys.exit(main(sys.argv[1:]))\n"
+        "from ltlsafe.cli import main\n"
+        "sys.exit(main(['mc', *sys.argv[1:]]))\n"
     )
     done = subprocess.run(
         [sys.executable, "-c", script, *argv, "--backend", "builtin"],

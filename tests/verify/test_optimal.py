@@ -18,16 +18,10 @@ import numpy as np
 import pytest
 
 from ltlsafe.logic import compile as compile_ltl
+from ltlsafe.mdp.product import build_product
+from ltlsafe.mdp.solve import TIE_TOL, reach_probability, safe_actions, solve
 from ltlsafe.verify.check import check
-from ltlsafe.verify.optimal import (
-    TIE_TOL,
-    compute_optimal,
-    policy_chain,
-    reach_probability,
-    safe_actions,
-    solve,
-)
-from ltlsafe.verify.product import build_product
+from ltlsafe.verify.optimal import compute_optimal, policy_chain
 
 GOAL, HAZARD_POS = 4, 2
 STEP_COST, GOAL_REWARD, GAMMA = 0.5, 10.0, 0.9
@@ -307,7 +301,7 @@ def test_small_nuclear_matches_scalar_value_iteration() -> None:
 def test_unconstrained_row_matches_the_induced_dtmc_builder() -> None:
     from ltlsafe.envs.nuclear.model import NuclearPlantModel
     from ltlsafe.envs.nuclear.profile import NUCLEAR
-    from ltlsafe.verify.induced import build_induced_dtmc
+    from ltlsafe.verify.build.induced import build_induced_dtmc
 
     config = _config(**SMALL)
     model = NuclearPlantModel(**SMALL)

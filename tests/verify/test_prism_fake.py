@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from ltlsafe.verify import DTMC, available_backends, check
-from ltlsafe.verify.backends import prism as prism_backend
-from ltlsafe.verify.backends.prism import PrismError, PrismNotAvailable, parse_results
+from ltlsafe.verify.check.backends import prism as prism_backend
+from ltlsafe.verify.check.backends.prism import PrismError, PrismNotAvailable, parse_results
 
 FAKE_PRISM = """#!/bin/sh
 # A stand-in for PRISM: records its arguments and prints canned results.
@@ -80,8 +80,8 @@ def test_ltlsafe_prism_names_the_launcher_or_its_folder(tmp_path, monkeypatch):
 
 
 def test_prism_property_text_uses_reward_index_and_init_filter():
-    from ltlsafe.verify.backends.prism import prism_property
-    from ltlsafe.verify.properties import resolve
+    from ltlsafe.verify.check.backends.prism import prism_property
+    from ltlsafe.verify.properties.parser import resolve
 
     prop = resolve('R{"battery"}=? [C<=5]', [], ["steps", "battery"])
     assert prism_property(prop, {"steps": 1, "battery": 2}, False) == "R{2}=? [ C<=5 ]"

@@ -18,8 +18,12 @@ import scipy.sparse as sp
 from chains import PROPERTIES, agree, random_dtmc
 
 from ltlsafe.verify import DTMC, check
-from ltlsafe.verify.backends.prism import FLAGS, parse_results, prism_executable
-from ltlsafe.verify.export import write_dtmc_files
+from ltlsafe.verify.check.backends.prism import (
+    FLAGS,
+    parse_results,
+    prism_executable,
+    write_dtmc_files,
+)
 
 PRISM = prism_executable()
 pytestmark = pytest.mark.skipif(
@@ -132,7 +136,7 @@ def test_keyword_labels_are_renamed_and_prism_reads_the_chain(tmp_path):
     # Defect 7: a recorded label named like a PRISM keyword becomes label_<name>.
     import pandas as pd
 
-    from ltlsafe.verify.from_trajectories import build_dtmc_from_trajectories
+    from ltlsafe.verify.build.from_trajectories import build_dtmc_from_trajectories
 
     df = pd.DataFrame(
         {

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from ltlsafe.errors import LabelError
-from ltlsafe.verify.properties import (
+from ltlsafe.verify.properties.parser import (
     BinOp,
     Label,
     Not,

@@ -21,8 +21,8 @@ from ltlsafe.rundir.trajectories import read_trajectories
 from ltlsafe.train import TrainConfig
 from ltlsafe.train.evaluate import evaluate, write_baseline_config
 from ltlsafe.verify import check
-from ltlsafe.verify.induced import build_induced_dtmc
-from ltlsafe.verify.smc import SmcOptions, okamoto_episodes, parse_threshold, run_smc
+from ltlsafe.verify.build.induced import build_induced_dtmc
+from ltlsafe.verify.sampling.smc import SmcOptions, okamoto_episodes, parse_threshold, run_smc
 
 EPSILON, DELTA, RUNS = 0.05, 0.1, 30
 #: Properties whose sampled semantics (episodes of <= 200 steps) is the induced chain's.

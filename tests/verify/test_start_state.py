@@ -14,13 +14,13 @@ from hypothesis import given, settings
 
 from ltlsafe.verify import DTMC, check
 from ltlsafe.verify.check import resolve_all
-from ltlsafe.verify.dtmc import DTMCError
-from ltlsafe.verify.start_state import (
+from ltlsafe.verify.model.dtmc import DTMCError
+from ltlsafe.verify.model.start_state import (
     INIT_LABEL,
     START_LABEL,
+    add_start_state,
     from_start_state,
     needs_start_state,
-    with_start_state,
 )
 
 #: One property per operator, several reading "init" (defect 1 of issue 12).
@@ -70,7 +70,7 @@ def _chain() -> DTMC:
 def test_rewriting_keeps_the_value_per_operator(operator):
     d = _chain()
     prop = PER_OPERATOR[operator]
-    chain, rewritten = with_start_state(d, resolve_all(d, [prop]))
+    chain, rewritten = add_start_state(d, resolve_all(d, [prop]))
     want = check(d, [prop], "builtin")[0]
     got = check(chain, rewritten, "builtin")[0]
     assert got == pytest.approx(want, rel=1e-12, abs=1e-14), (operator, str(rewritten[0]))
@@ -84,8 +84,7 @@ def test_rewriting_keeps_the_value_per_operator(operator):
 def test_the_rewritten_text_per_operator():
     d = _chain()
     texts = {
-        name: str(with_start_state(d, resolve_all(d, [p]))[1][0])
-        for name, p in PER_OPERATOR.items()
+        name: str(add_start_state(d, resolve_all(d, [p]))[1][0]) for name, p in PER_OPERATOR.items()
     }
     assert texts["X"] == 'P=? [ X X "a" ]'  # PRISM's LTL form
     assert texts["G<=k"] == 'P=? [ G<=3 (!"b" | "ltlsafe_start") ]'
@@ -99,7 +98,7 @@ def test_the_rewritten_text_per_operator():
 @given(random_dtmcs())
 def test_start_state_rewrite_keeps_every_value(dtmc):
     props = [*PROPERTIES, 'P=? [F "init"]', 'P=? [G<=2 !"init"]', 'P=? [X "init"]']
-    shifted, rewritten = with_start_state(dtmc, resolve_all(dtmc, props))
+    shifted, rewritten = add_start_state(dtmc, resolve_all(dtmc, props))
     for prop, a, b in zip(
         props, check(dtmc, props, "builtin"), check(shifted, rewritten, "builtin")
     ):
@@ -113,4 +112,4 @@ def test_needs_start_state_and_reserved_names():
     assert not needs_start_state(uniform)
     taken = DTMC(np.eye(2), [0.3, 0.7], {INIT_LABEL: np.array([True, False])})
     with pytest.raises(DTMCError, match="reserved"):
-        with_start_state(taken, [])
+        add_start_state(taken, [])

@@ -12,9 +12,9 @@ from ltlsafe.errors import LtlsafeError
 from ltlsafe.stats import mean_ci, proportion_ci, wilson_interval
 from ltlsafe.testing import SYNTHETIC_REWARDS, SYNTHETIC_SAFETY_LABELS, synthetic_random_walk
 from ltlsafe.verify import check
-from ltlsafe.verify.from_trajectories import build_dtmc_from_trajectories
-from ltlsafe.verify.intervals import interval_bounds, iteration_budget, transition_intervals
-from ltlsafe.verify.trace_check import observed_estimates
+from ltlsafe.verify.build.from_trajectories import build_dtmc_from_trajectories
+from ltlsafe.verify.check.intervals import interval_bounds, iteration_budget, transition_intervals
+from ltlsafe.verify.properties.trace_check import observed_estimates
 
 
 def test_wilson_coverage_is_near_nominal():
@@ -129,7 +129,7 @@ def test_interval_bounds_bracket_the_point_value_and_shrink_with_data():
 def test_interval_bounds_need_counts():
     df = synthetic_random_walk(5)
     d = build_dtmc_from_trajectories(df, "exact").dtmc
-    from ltlsafe.verify.dtmc import DTMC
+    from ltlsafe.verify.model.dtmc import DTMC
 
     bare = DTMC(d.transitions, d.initial, d.labels, d.rewards)
     with pytest.raises(LtlsafeError, match="counts"):
@@ -154,7 +154,7 @@ def test_initial_distribution_uncertainty_widens_the_bounds():
 
 
 def test_extreme_mix_is_a_fractional_knapsack():
-    from ltlsafe.verify.intervals import _extreme_mix
+    from ltlsafe.verify.check.intervals import _extreme_mix
 
     values = np.array([1.0, 5.0, 3.0])
     low = np.array([0.1, 0.1, 0.1])
@@ -171,7 +171,7 @@ def test_extreme_mix_is_a_fractional_knapsack():
 def _heavy_self_loops(n: int = 60) -> object:
     """A chain whose states mostly stand still (2000 of 2007 observed steps): the interval
     model lets nature close the loops, and robust value iteration crawls."""
-    from ltlsafe.verify.dtmc import DTMC
+    from ltlsafe.verify.model.dtmc import DTMC
 
     rows, cols, vals = [], [], []
     for i in range(n - 2):

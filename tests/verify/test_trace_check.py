@@ -17,8 +17,8 @@ from ltlsafe.rundir.trajectories import read_trajectories
 from ltlsafe.train import TrainConfig
 from ltlsafe.train.evaluate import evaluate, write_baseline_config
 from ltlsafe.verify import check
-from ltlsafe.verify.from_trajectories import build_dtmc_from_trajectories
-from ltlsafe.verify.trace_check import episode_values, episodes_of
+from ltlsafe.verify.build.from_trajectories import build_dtmc_from_trajectories
+from ltlsafe.verify.properties.trace_check import episode_values, episodes_of
 
 FORMS = [
     'P=? [F "violated"]',

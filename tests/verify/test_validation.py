@@ -16,7 +16,7 @@ from ltlsafe.rundir import RunDir, read_json_object
 from ltlsafe.train import TrainConfig
 from ltlsafe.train.evaluate import evaluate, write_baseline_config
 from ltlsafe.verify.pipeline import verify_run
-from ltlsafe.verify.validation import COVER_TOLERANCE, GENERIC_CANDIDATES, TIE_TOLERANCE
+from ltlsafe.verify.sampling.validation import COVER_TOLERANCE, GENERIC_CANDIDATES, TIE_TOLERANCE
 
 FRESH = 150
 

@@ -11,7 +11,7 @@ import pytest
 from ltlsafe.cli import main
 from ltlsafe.rundir.trajectories import write_trajectories
 from ltlsafe.testing import synthetic_random_walk
-from ltlsafe.verify import prism_files
+from ltlsafe.verify.model import prism_io
 from ltlsafe.verify.pipeline import verify_run
 
 
@@ -71,7 +71,7 @@ def test_dtmc_files_load_back(tmp_path):
     result = verify_run(run, backends=("builtin",), intervals=False).to_json()
     files = result["trajectory"]["files"]
     d = run / "dtmc"
-    back = prism_files.read_prism_explicit(
+    back = prism_io.read_prism_explicit(
         d / files["tra"], d / files["lab"], d / files["srew"]["steps"]
     )
     (steps,) = check(back, ['R{"steps"}=? [F ("done" | "cut")]'], backend="builtin")

@@ -85,7 +85,7 @@ class EnvProfile:
         horizon_option: The option that is the step limit.
         default_horizon: Its default value.
         abstractions: Named state abstractions of the environment's trajectories: name →
-            form of :mod:`ltlsafe.verify.abstraction` (``grid:2@0-5:obs+labels:collision``).
+            form of :mod:`ltlsafe.verify.build.abstraction` (``grid:2@0-5:obs+labels:collision``).
             ``verify --validate`` scores them beside the generic ones, and
             ``verify --abstraction NAME`` accepts the name.
         step_bounds: ``module:function`` called as ``f(**options)``, giving recorded column →

@@ -159,7 +159,7 @@ def episode_rewards(run_dir: Path) -> list[float]:
     return [float(v) for v in sums.to_numpy()]
 
 
-# verify.json's default property names (ltlsafe.verify.properties_default) → our quantities.
+# verify.json's default property names (ltlsafe.verify.properties.defaults) → our quantities.
 PROPERTY_QUANTITIES = {
     "steps": "steps",
     "collisions": "collisions",

@@ -1,21 +1,24 @@
-"""``ltlsafe verify RUN`` and ``ltlsafe mc``: argument parsing only.
+"""``ltlsafe verify RUN``, ``ltlsafe mc`` and ``ltlsafe optimal``: argument parsing.
 
 The work is :func:`ltlsafe.verify.pipeline.verify_run` (what ``verify.json`` holds is
-documented there) and :mod:`ltlsafe.verify.mc_command`. Registration imports nothing heavy.
+documented there), :func:`ltlsafe.verify.check.check` on PRISM explicit files read by
+:mod:`ltlsafe.verify.model.prism_io`, and :mod:`ltlsafe.verify.optimal`. Registration
+imports nothing heavy (no stormpy, scipy or model) until a handler runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
 from typing import Any
 
-from ltlsafe.verify.backends import BACKENDS
-
-BACKEND_CHOICES = (*BACKENDS, "all")
+from ltlsafe.errors import LtlsafeError
+from ltlsafe.verify.check.backends import BACKEND_CHOICES, BACKENDS
 
 
 def register(subparsers: Any) -> None:
-    """Add ``verify`` (and ``mc``, ``optimal`` from their ``*_command`` modules)."""
+    """Add ``verify``, ``mc`` and ``optimal``."""
     p = subparsers.add_parser(
         "verify",
         help="model-check a run: DTMC from trajectories (and the exact induced DTMC)",
@@ -80,9 +83,6 @@ def register(subparsers: Any) -> None:
     )
     _add_fresh_arguments(p)
     p.set_defaults(handler=_handle)
-    from ltlsafe.verify.mc_command import register_mc
-    from ltlsafe.verify.optimal_command import register_optimal
-
     register_mc(subparsers)
     register_optimal(subparsers)
 
@@ -125,7 +125,7 @@ def _add_fresh_arguments(p: argparse.ArgumentParser) -> None:
 def _handle(args: argparse.Namespace) -> int:
     from ltlsafe.errors import ConfigError
     from ltlsafe.verify.pipeline import format_summary, verify_run
-    from ltlsafe.verify.smc import SmcOptions
+    from ltlsafe.verify.sampling.smc import SmcOptions
 
     if args.validate < 0:
         raise ConfigError(f"--validate: needs a number of episodes >= 0, got {args.validate}")
@@ -150,4 +150,118 @@ def _handle(args: argparse.Namespace) -> int:
         smc=smc,
     )
     print(format_summary(result))
+    return 0
+
+
+def register_mc(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``mc`` sub-command to an ``argparse`` sub-parsers object."""
+    parser = subparsers.add_parser(
+        "mc",
+        help="model-check a DTMC given as PRISM explicit files",
+        description=(
+            "Check PCTL properties on a DTMC in PRISM's explicit format and print one value "
+            "per property, one per line (inf for an infinite expected reward)."
+        ),
+    )
+    parser.add_argument("--tra", required=True, metavar="FILE", help="transitions (.tra)")
+    parser.add_argument(
+        "--lab", required=True, metavar="FILE", help='labels (.lab) with an "init" label'
+    )
+    parser.add_argument(
+        "--srew",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="state rewards (.srew); repeat for several reward structures",
+    )
+    parser.add_argument(
+        "--prop",
+        action="append",
+        required=True,
+        metavar="P",
+        help="a property, e.g. 'R=? [F \"done\"]'; repeat for several",
+    )
+    parser.add_argument("--backend", choices=BACKENDS, default="storm")
+    parser.set_defaults(handler=run_mc)
+    return parser
+
+
+def format_value(value: float) -> str:
+    """``inf`` for infinity, else the shortest repr that reads back as the same float."""
+    if math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    return repr(float(value))
+
+
+def run_mc(args: argparse.Namespace) -> int:
+    """Handler of ``ltlsafe mc``: returns the exit status."""
+    from ltlsafe.verify.check import check
+    from ltlsafe.verify.model import prism_io
+    from ltlsafe.verify.properties.parser import PropertyError
+
+    try:
+        dtmc = prism_io.read_prism_explicit(args.tra, args.lab, args.srew or None)
+        values = check(dtmc, list(args.prop), backend=args.backend)
+    except PropertyError as exc:
+        raise LtlsafeError(exc.one_line()) from None
+    except LtlsafeError as exc:
+        raise LtlsafeError(" ".join(str(exc).split())) from None
+    # Print only once everything is checked: a failing property prints no partial output.
+    for value in values:
+        print(format_value(value))
+    return 0
+
+
+def register_optimal(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``optimal`` sub-command to an ``argparse`` sub-parsers object."""
+    parser = subparsers.add_parser(
+        "optimal",
+        help="exact optimal reference policies (unconstrained and safe) on the environment model",
+        description=(
+            "Solve the environment's exact transition model by value/policy iteration: the "
+            "policy maximising the discounted return at the config's gamma without the "
+            "constraint, and the best policy that never violates the spec (on the product "
+            "with the spec's automaton); print each one's undiscounted expected steps, "
+            "reward-structure totals and P(violation), checked exactly on its induced DTMC."
+        ),
+    )
+    parser.add_argument(
+        "--config",
+        required=True,
+        metavar="FILE",
+        help="training config, or sweep file (its base block); its env, env_options, spec "
+        "and gamma are used",
+    )
+    parser.add_argument("--spec", default=None, help="LTL spec replacing the config's")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config key (repeatable; e.g. env_options.layout=hub, gamma=0.99)",
+    )
+    parser.add_argument(
+        "--backend",
+        default="builtin",
+        choices=BACKENDS,
+        help="model checker of the exact evaluation (default builtin)",
+    )
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help='print only {"unconstrained": {...}, "safe": {...}} (safe is null when no '
+        'policy avoids violations with probability 1; inf as "inf")',
+    )
+    parser.set_defaults(handler=_handle_optimal)
+    return parser
+
+
+def _handle_optimal(args: argparse.Namespace) -> int:
+    from ltlsafe.atomic import json_safe
+    from ltlsafe.verify.optimal import compute_optimal, format_report, load_config
+
+    config = load_config(args.config, args.overrides, args.spec)
+    report = compute_optimal(config, backend=args.backend)
+    print(json.dumps(json_safe(report.rows())) if args.json else format_report(report))
     return 0

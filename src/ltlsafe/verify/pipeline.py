@@ -28,10 +28,10 @@ import numpy as np
 from ltlsafe.envs.profile import EnvProfile, find_profile, profile_names
 from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.rundir import RunDir
-from ltlsafe.verify.backends import BACKENDS
-from ltlsafe.verify.export import PM_STATE_LIMIT, write_dtmc_files
-from ltlsafe.verify.properties_default import spec_label_atoms
-from ltlsafe.verify.smc import SmcOptions
+from ltlsafe.verify.check.backends import BACKEND_CHOICES
+from ltlsafe.verify.check.backends.prism import PM_STATE_LIMIT, write_dtmc_files
+from ltlsafe.verify.properties.defaults import spec_label_atoms
+from ltlsafe.verify.sampling.smc import SmcOptions
 from ltlsafe.verify.summary import format_summary
 from ltlsafe.verify.verify_report import ChainReport, VerifyReport, consistency
 
@@ -46,7 +46,6 @@ __all__ = [
     "write_dtmc_files",
 ]
 
-BACKEND_CHOICES = (*BACKENDS, "all")
 #: Largest trajectory DTMC given interval bounds (robust value iteration per property).
 INTERVAL_STATE_LIMIT = 500_000
 
@@ -87,7 +86,7 @@ def verify_run(
     Args:
         run_dir: the run (``config.json``, ``eval/trajectories.parquet``, ``model.zip``).
         abstraction: state abstraction for the trajectory DTMC (see
-            :mod:`ltlsafe.verify.abstraction`); ``None`` = the run config's, else ``exact``.
+            :mod:`ltlsafe.verify.build.abstraction`); ``None`` = the run config's, else ``exact``.
         backends: ``storm``, ``prism``, ``builtin`` or ``all``.
         induced: also build and check the exact induced DTMC (environments with a model).
         properties: extra PRISM-syntax properties (named ``prop1``, ``prop2``, …).
@@ -161,7 +160,7 @@ def verify_run(
 
 def solver_settings(backends: Sequence[str]) -> dict[str, dict[str, Any]]:
     """Backend → its precision settings (each backend module's ``SETTINGS``)."""
-    from ltlsafe.verify.backends import load_backend
+    from ltlsafe.verify.check.backends import load_backend
 
     return {name: dict(getattr(load_backend(name), "SETTINGS", {})) for name in backends}
 
@@ -173,7 +172,7 @@ def _safety_labels(facts: _RunFacts) -> tuple[str, ...]:
 
 def _monte_carlo(facts: _RunFacts, checked: Mapping[str, str], confidence: float) -> dict[str, Any]:
     """Each checked property's Monte Carlo estimate: its text on every recorded episode."""
-    from ltlsafe.verify.trace_check import observed_estimates
+    from ltlsafe.verify.properties.trace_check import observed_estimates
 
     return observed_estimates(
         [facts.trajectories],
@@ -209,7 +208,7 @@ def _abstraction_form(facts: _RunFacts, abstraction: Any) -> Any:
     Raises:
         ConfigError: an unknown form; the message also lists the environment's names.
     """
-    from ltlsafe.verify.abstraction import parse_abstraction
+    from ltlsafe.verify.build.abstraction import parse_abstraction
 
     form = _named(facts, abstraction) or abstraction
     try:
@@ -237,13 +236,13 @@ def _atoms(facts: _RunFacts) -> tuple[str, ...] | None:
 def _validation(
     facts: _RunFacts, checked: Mapping[str, str], episodes: int, seed: int | None, backend: str
 ) -> dict[str, Any]:
-    from ltlsafe.verify.validation import validate_run
+    from ltlsafe.verify.sampling.validation import validate_run
 
     return validate_run(facts, checked, episodes, seed, backend=backend, atoms=_atoms(facts))
 
 
 def _smc(facts: _RunFacts, checked: Mapping[str, str], options: SmcOptions) -> dict[str, Any]:
-    from ltlsafe.verify.smc import smc_for_run
+    from ltlsafe.verify.sampling.smc import smc_for_run
 
     return smc_for_run(facts, checked, options)
 
@@ -285,8 +284,8 @@ def resolve_backends(requested: Sequence[str]) -> list[str]:
 
 def _properties(facts: _RunFacts, extra: Sequence[str]) -> dict[str, str]:
     """Name → text of the default properties plus ``extra``."""
-    from ltlsafe.verify.properties import parse_property
-    from ltlsafe.verify.properties_default import default_properties
+    from ltlsafe.verify.properties.defaults import default_properties
+    from ltlsafe.verify.properties.parser import parse_property
 
     named = default_properties(
         facts.profile, spec=facts.spec, horizon=facts.horizon, atoms=facts.atoms
@@ -352,7 +351,7 @@ def _trajectory_chain(
     facts: _RunFacts, abstraction: str, backends: Sequence[str], props: Mapping[str, str]
 ) -> tuple[Any, ChainReport, dict[str, str]]:
     """The trajectory DTMC, its report, and the properties that did not resolve on it."""
-    from ltlsafe.verify.from_trajectories import build_dtmc_from_trajectories
+    from ltlsafe.verify.build.from_trajectories import build_dtmc_from_trajectories
 
     profile = facts.profile
     built = build_dtmc_from_trajectories(
@@ -379,7 +378,7 @@ def _interval_block(
     but measures another quantity than the point value beside it. Totals keep their Monte
     Carlo interval.
     """
-    from ltlsafe.verify.intervals import interval_bounds
+    from ltlsafe.verify.check.intervals import interval_bounds
 
     if built.dtmc.n_states > INTERVAL_STATE_LIMIT:
         return {"error": f"more than {INTERVAL_STATE_LIMIT} states: skipped"}
@@ -428,7 +427,7 @@ def _induced_chain(
     backends: Sequence[str],
 ) -> tuple[Any, ChainReport]:
     """The exact induced DTMC of the run's policy and its report."""
-    from ltlsafe.verify.induced import InducedError, build_induced_dtmc, sb3_policy
+    from ltlsafe.verify.build.induced import InducedError, build_induced_dtmc, sb3_policy
 
     profile, config, run = facts.profile, facts.config, facts.run
     if profile is None or not profile.has_model:

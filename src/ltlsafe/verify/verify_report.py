@@ -73,7 +73,7 @@ class VerifyReport:
             "induced": {backend: value}}`` (``induced`` only when built).
         monte_carlo: Property name → its Monte Carlo estimate on the recorded episodes
             ``{value, low, high, n, method, confidence}`` (the property's text on each
-            episode, :mod:`ltlsafe.verify.trace_check`).
+            episode, :mod:`ltlsafe.verify.properties.trace_check`).
         consistency: Whether the trajectory DTMC's values lie in those intervals
             (:func:`consistency`).
         trajectory: The trajectory chain.
@@ -83,9 +83,9 @@ class VerifyReport:
         solvers: Backend → its precision settings (PRISM's flags, Storm's and builtin's
             stopping rules).
         validation: The abstractions scored on fresh episodes (``--validate N``:
-            :func:`ltlsafe.verify.validation.validate_abstractions`), or ``None``.
+            :func:`ltlsafe.verify.sampling.validation.validate_abstractions`), or ``None``.
         smc: Statistical model checking on fresh episodes (``--smc``:
-            :func:`ltlsafe.verify.smc.run_smc`), or ``None``.
+            :func:`ltlsafe.verify.sampling.smc.run_smc`), or ``None``.
     """
 
     run: str

@@ -1,6 +1,6 @@
 """Properties evaluated on recorded episodes, one value per episode (no DTMC).
 
-The semantics is the trajectory DTMC's (:mod:`ltlsafe.verify.from_trajectories`) with
+The semantics is the trajectory DTMC's (:mod:`ltlsafe.verify.build.from_trajectories`) with
 every step its own state. An episode of ``L`` steps is the path of ``L + 1`` positions
 ``p_0 p_1 … p_L p_L …``: position ``t`` is the state after ``t`` steps. ``p_0`` is the
 start (``"init"``, no other label); ``p_t`` for ``t ≥ 1`` carries the labels step ``t - 1``
@@ -33,8 +33,8 @@ import pandas as pd
 from ltlsafe.errors import LtlsafeError
 from ltlsafe.rundir.trajectories import episode_starts, trajectory_columns
 from ltlsafe.stats import Estimate, mean_ci, proportion_ci
-from ltlsafe.verify.from_trajectories import step_labels
-from ltlsafe.verify.properties import (
+from ltlsafe.verify.build.from_trajectories import step_labels
+from ltlsafe.verify.properties.parser import (
     Not,
     ProbQuery,
     Property,
@@ -90,7 +90,7 @@ def episodes_of(
 
     Raises:
         LabelError: recorded label names collide with each other or with the chain's own
-            (:func:`ltlsafe.verify.from_trajectories.step_labels`).
+            (:func:`ltlsafe.verify.build.from_trajectories.step_labels`).
     """
     groups = trajectory_columns(df)
     row_starts = episode_starts(df)

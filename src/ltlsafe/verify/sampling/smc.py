@@ -1,8 +1,8 @@
 """Statistical model checking of a run's policy on fresh episodes, with stated guarantees.
 
 ``ltlsafe verify RUN --smc --epsilon ε --delta δ`` runs fresh episodes of the policy
-(:mod:`ltlsafe.verify.fresh`, batched) and evaluates every property on each episode
-(:mod:`ltlsafe.verify.trace_check`). Two kinds of question:
+(:mod:`ltlsafe.verify.sampling.fresh`, batched) and evaluates every property on each episode
+(:mod:`ltlsafe.verify.properties.trace_check`). Two kinds of question:
 
 **Estimates** (``P=? […]``, ``R{…}=? […]``). The sample size is the Okamoto
 (Chernoff–Hoeffding) bound ``n = ⌈ln(2/δ) / (2ε²)⌉``: for i.i.d. values in ``[0, B]``,
@@ -39,9 +39,15 @@ import numpy as np
 
 from ltlsafe.errors import ConfigError
 from ltlsafe.rundir import RunDir
-from ltlsafe.verify.fresh import BATCH, SMC_SEED_OFFSET, RunFacts, default_seed, fresh_batches
-from ltlsafe.verify.properties import ProbQuery, RewardQuery, parse_property
-from ltlsafe.verify.trace_check import episode_values, episodes_of
+from ltlsafe.verify.properties.parser import ProbQuery, RewardQuery, parse_property
+from ltlsafe.verify.properties.trace_check import episode_values, episodes_of
+from ltlsafe.verify.sampling.fresh import (
+    BATCH,
+    SMC_SEED_OFFSET,
+    RunFacts,
+    default_seed,
+    fresh_batches,
+)
 
 _THRESHOLD = re.compile(r"^\s*P\s*(>=|>|<=|<)\s*([0-9]*\.?[0-9]+(?:[eE][-+]?\d+)?)\s*\[(.*)\]\s*$")
 

@@ -3,7 +3,7 @@
 An abstraction turns a trajectory table (one row per step) into one integer key per row:
 the abstract state the row's step leaves. Rows with equal keys share an abstract state;
 the trajectory DTMC splits each one further by the labels of the step that entered it
-(:mod:`ltlsafe.verify.from_trajectories`). The string forms accepted by
+(:mod:`ltlsafe.verify.build.from_trajectories`). The string forms accepted by
 :func:`parse_abstraction` (and by ``ltlsafe verify --abstraction``):
 
 ``exact``

@@ -37,8 +37,8 @@ import scipy.sparse.linalg as spla
 from scipy.sparse.csgraph import connected_components
 
 from ltlsafe.errors import LtlsafeError
-from ltlsafe.verify.dtmc import DTMC
-from ltlsafe.verify.properties import (
+from ltlsafe.verify.model.dtmc import DTMC
+from ltlsafe.verify.properties.parser import (
     Const,
     Not,
     ProbQuery,

@@ -14,8 +14,14 @@ chains ("did not converge within 10000 iterations" on a 101-state reflecting wal
 Reward structures are imported in a fixed order and referred to by index (``R{1}``).
 Several equally likely initial states are averaged with ``filter(avg, ·, "init")``; any
 other initial distribution gets a start state and rewritten properties
-(:mod:`ltlsafe.verify.start_state`), which keeps ``"init"``, every step bound and ``X``
+(:mod:`ltlsafe.verify.model.start_state`), which keeps ``"init"``, every step bound and ``X``
 (as PRISM's LTL form ``X X φ``) exact.
+
+Files for people (:func:`write_dtmc_files`, what ``ltlsafe verify`` writes into
+``RUN/dtmc/``): per chain, the explicit files with ``# Reward structure`` headers (so PRISM
+reads the reward names), a ``.props`` file of the checked properties, and, up to
+:data:`PM_STATE_LIMIT` states, the chain in the PRISM language (``.pm``), with the command
+lines that give the toolkit's numbers (:func:`prism_commands`, the flags above).
 
 Where PRISM is: ``$LTLSAFE_PRISM`` (the ``prism`` launcher, or the unpacked ``prism-dist``
 folder), else ``prism`` on PATH. The tests run this module against the real PRISM when one
@@ -30,15 +36,16 @@ import re
 import shutil
 import subprocess
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from ltlsafe import atomic
 from ltlsafe.errors import LtlsafeError
-from ltlsafe.verify.dtmc import DTMC
-from ltlsafe.verify.prism_files import write_prism_explicit
-from ltlsafe.verify.properties import Property, RewardQuery
-from ltlsafe.verify.start_state import needs_start_state, with_start_state
+from ltlsafe.verify.model import prism_io
+from ltlsafe.verify.model.dtmc import DTMC
+from ltlsafe.verify.model.start_state import add_start_state, needs_start_state
+from ltlsafe.verify.properties.parser import Property, RewardQuery, resolve
 
 EPSILON = "1e-10"
 """PRISM's convergence threshold (``-epsilon``), absolute (``-absolute``)."""
@@ -92,9 +99,15 @@ def is_available() -> bool:
     return prism_executable() is not None
 
 
-def prism_property(prop: Property, reward_index: dict[str, int], several_initial: bool) -> str:
-    """A resolved property in PRISM syntax, rewards by index, averaged over ``init`` if needed."""
-    if isinstance(prop, RewardQuery):
+def prism_property(
+    prop: Property, reward_index: Mapping[str, int] | None, several_initial: bool
+) -> str:
+    """A resolved property in PRISM syntax, averaged over ``init`` if needed.
+
+    Rewards are referred to by index (``R{1}``) when ``reward_index`` is given (files
+    without reward headers), else by name (files whose ``.srew`` headers name them).
+    """
+    if isinstance(prop, RewardQuery) and reward_index is not None:
         assert prop.reward is not None  # internal: resolve() names it
         named = f'R{{"{prop.reward}"}}'
         text = str(prop).replace(named, f"R{{{reward_index[prop.reward]}}}", 1)
@@ -163,10 +176,10 @@ def check(dtmc: DTMC, properties: Sequence[Property]) -> list[float]:
     if needs_start_state(dtmc):
         # The .lab file holds a set of initial states: add a start state that moves with
         # the initial probabilities, and rewrite the properties so their values stay exact.
-        dtmc, properties = with_start_state(dtmc, properties)
+        dtmc, properties = add_start_state(dtmc, properties)
     several = dtmc.initial_states.size > 1
     with tempfile.TemporaryDirectory(prefix="ltlsafe-prism-") as tmp:
-        files = write_prism_explicit(dtmc, Path(tmp) / "model", headers=False)
+        files = prism_io.write_prism_explicit(dtmc, Path(tmp) / "model", headers=False)
         reward_index = {name: i + 1 for i, name in enumerate(files.srew)}
         props = Path(tmp) / "model.props"
         props.write_text(
@@ -186,3 +199,79 @@ def check(dtmc: DTMC, properties: Sequence[Property]) -> list[float]:
     if done.returncode != 0:
         raise PrismError(f"PRISM exited with status {done.returncode}")
     return values
+
+
+# --- files for people: what `ltlsafe verify` writes into RUN/dtmc/ --------------------------
+
+#: Largest chain written as PRISM-language text (one command per state; docs/design.md, "Model checking").
+PM_STATE_LIMIT = 20_000
+
+
+def prism_commands(stem: str, rewards: list[str], with_pm: bool) -> dict[str, str]:
+    """The PRISM command lines for the files at ``stem`` (names relative to their folder):
+    the :func:`command` this backend runs, and the one for the ``.pm`` file."""
+    srew = [Path(f"{stem}.{name}.srew") for name in rewards]
+    explicit = command(
+        "prism", Path(f"{stem}.tra"), Path(f"{stem}.lab"), srew, Path(f"{stem}.props")
+    )
+    out = {"explicit": " ".join(explicit)}
+    if with_pm:
+        out["pm"] = " ".join(["prism", f"{stem}.pm", f"{stem}.props", *FLAGS])
+    return out
+
+
+def write_dtmc_files(dtmc: DTMC, stem: Path, props: Mapping[str, str]) -> dict[str, Any]:
+    """PRISM explicit + language files of ``dtmc`` and ``props`` at ``stem``; what was written.
+
+    Args:
+        dtmc: the checked chain.
+        stem: path prefix (``RUN/dtmc/trajectory``).
+        props: name → property text (the properties that resolved on this chain).
+
+    Returns:
+        File names, whether a start state was added, and the PRISM commands to run.
+    """
+    resolved = [resolve(p, list(dtmc.labels), list(dtmc.rewards)) for p in props.values()]
+    chain = dtmc
+    added = needs_start_state(dtmc)
+    if added:
+        chain, resolved = add_start_state(dtmc, resolved)
+    several = chain.initial_states.size > 1
+    files = prism_io.write_prism_explicit(chain, stem)
+    props_path = stem.parent / f"{stem.name}.props"
+    lines = [f"// {name}\n{prism_property(p, None, several)}\n" for name, p in zip(props, resolved)]
+    atomic.write_text(props_path, "".join(lines))
+    with_pm = chain.n_states <= PM_STATE_LIMIT
+    commands = prism_commands(stem.name, list(files.srew), with_pm)
+    out: dict[str, Any] = {
+        "tra": files.tra.name,
+        "lab": files.lab.name,
+        "srew": {k: v.name for k, v in files.srew.items()},
+        "props": props_path.name,
+        "start_state_added": bool(added),
+        "averaged_over_init": bool(several),
+        "prism_commands": commands,
+    }
+    if with_pm:
+        pm = stem.with_suffix(".pm")
+        comment = (
+            "Check with PRISM's explicit engine; the default (MTBDD) engine takes minutes to\n"
+            "build a chain of a few thousand states from this file:\n"
+            f"  {commands['pm']}\n"
+            "About 100x faster to build, the explicit files next to this one:\n"
+            f"  {commands['explicit']}\n"
+            "(-absolute -epsilon 1e-10 -maxiters: PRISM's default relative 1e-6 stopping rule\n"
+            "stops early on slow-mixing chains.)"
+        )
+        if added:
+            comment += (
+                "\nState 0 is an added start state (label ltlsafe_start) that moves with the\n"
+                'initial distribution; ltlsafe_init marks the original initial states ("init"\n'
+                "in the properties as given), and the .props bounds count its extra step."
+            )
+        prism_io.write_prism_language(chain, pm, comment=comment)
+        out["pm"] = pm.name
+    else:
+        out["pm"] = None
+        out["pm_skipped"] = f"more than {PM_STATE_LIMIT} states: PRISM-language text omitted"
+    return out

@@ -2,14 +2,14 @@
 
 Every default property has a name (the key in ``verify.json``) and the PRISM-syntax text
 the checkers take. Its Monte Carlo estimate is the same text evaluated on each recorded
-episode (:mod:`ltlsafe.verify.trace_check`). An environment declares its set in its
+episode (:mod:`ltlsafe.verify.properties.trace_check`). An environment declares its set in its
 profile (``EnvProfile.properties``); any other environment gets :func:`generic_properties`.
 
 ``"done" | "cut"`` is the end of an episode in both kinds of DTMC (trajectory-built chains
 have an absorbing ``cut`` state for truncated episodes; induced chains have an empty
 ``cut`` label), so the expected totals are "until the episode ends". Over a trajectory
 DTMC they equal the sample means exactly (flow conservation, see
-:func:`ltlsafe.verify.from_trajectories.build_dtmc_from_trajectories`).
+:func:`ltlsafe.verify.build.from_trajectories.build_dtmc_from_trajectories`).
 
 The run's LTL spec is added as ``P=? [ to_prism(spec) ]`` (name ``spec``) when it can be
 exported and uses only Boolean atoms (the DTMC labels). A DTMC path starts in the state
@@ -17,7 +17,7 @@ before the first step, while the monitor reads the labels from the first step on
 the two readings can differ (a step bound, ``X``, or a formula the label-free start state
 decides) the text is rewritten to be read from the first step on: ``"init"`` (the initial
 states, which no step re-enters) satisfies every ``G`` and no target, and bounds grow by one
-(:func:`ltlsafe.verify.start_state.from_start_state`).
+(:func:`ltlsafe.verify.model.start_state.from_start_state`).
 """
 
 from __future__ import annotations
@@ -30,13 +30,13 @@ import numpy as np
 from ltlsafe.envs.profile import EPISODE_END as END
 from ltlsafe.envs.profile import EnvProfile
 from ltlsafe.errors import ConfigError, LtlsafeError
-from ltlsafe.verify.properties import (
+from ltlsafe.verify.model.start_state import from_start_state
+from ltlsafe.verify.properties.parser import (
     ProbQuery,
     evaluate_state_formula,
     labels_of,
     parse_property,
 )
-from ltlsafe.verify.start_state import from_start_state
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""PRISM files for a :class:`~ltlsafe.verify.dtmc.DTMC`: explicit and PRISM-language.
+"""PRISM files for a :class:`~ltlsafe.verify.model.dtmc.DTMC`: explicit and PRISM-language.
 
 * PRISM explicit: ``.tra`` (``states transitions`` then ``i j p``), ``.lab`` (``0="init"
   1="done"`` then ``i: 0 1``), ``.srew`` (``states nonzeros`` then ``i r``, one reward
@@ -9,7 +9,7 @@
   Parsing it is super-linear in Storm (docs/design.md, "Model checking"), so checkers
   never build models from it.
 
-Separate from :mod:`ltlsafe.verify.dtmc`, which holds the chain type and its validation:
+Separate from :mod:`ltlsafe.verify.model.dtmc`, which holds the chain type and its validation:
 file formats are I/O, not part of what a DTMC is. This module imports ``dtmc``, never the
 other way round.
 """
@@ -26,7 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ltlsafe import atomic
-from ltlsafe.verify.dtmc import DTMC, DTMCError, _check_name
+from ltlsafe.verify.model.dtmc import DTMC, DTMCError, _check_name
 
 __all__ = [
     "ExplicitFiles",

@@ -46,7 +46,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ltlsafe.errors import LtlsafeError
-from ltlsafe.verify.dtmc import DTMC
+from ltlsafe.mdp.model import SuccessorBatch, TransitionModel
+from ltlsafe.verify.model.dtmc import DTMC
 
 #: Largest model index space given a dense state-id table (8 bytes per index).
 DENSE_LIMIT = 200_000_000
@@ -54,50 +55,6 @@ DENSE_LIMIT = 200_000_000
 
 class InducedError(LtlsafeError):
     """The policy or the model does not fit the induced-DTMC construction."""
-
-
-class SuccessorBatch(Protocol):
-    """What ``successors_batch`` returns (``ltlsafe.envs.nuclear.model.Successors``)."""
-
-    probs: np.ndarray  # (B, K) outcome probabilities, rows sum to 1 (zeros are padding)
-    next_states: np.ndarray  # (B, K, D) ints
-    labels: dict[str, np.ndarray]  # name -> (B, K) bool (or numeric)
-    extras: dict[str, np.ndarray]  # name -> (B, K) float
-
-
-@runtime_checkable
-class TransitionModel(Protocol):
-    """An enumerable environment model (``NuclearPlantModel`` has these members).
-
-    States are integer vectors of length ``D``; ``encode`` maps them to int64 indices
-    (injective); ``actions`` lists the joint actions in the order a stochastic policy's
-    probability columns follow.
-    """
-
-    @property
-    def actions(self) -> Sequence[tuple[int, ...]]:
-        """The joint actions, in the order of a stochastic policy's probability columns."""
-        ...
-
-    def initial_batch(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(probs (M,), states (M, D))``: the initial distribution."""
-        ...
-
-    def is_terminal_batch(self, states: np.ndarray) -> np.ndarray:
-        """``(B,)`` bool: absorbing states."""
-        ...
-
-    def successors_batch(self, states: np.ndarray, actions: np.ndarray) -> Any:
-        """Every outcome of each (state, joint action) row (see :class:`SuccessorBatch`)."""
-        ...
-
-    def observation_batch(self, states: np.ndarray) -> np.ndarray:
-        """``(B, obs_dim)`` float32 observations the policy sees."""
-        ...
-
-    def encode(self, states: np.ndarray) -> np.ndarray:
-        """``(B, D)`` → ``(B,)`` int64 indices."""
-        ...
 
 
 class Policy(Protocol):

@@ -41,8 +41,8 @@ from scipy import stats as scipy_stats
 
 from ltlsafe.errors import LtlsafeError
 from ltlsafe.stats import check_confidence, wilson_interval
-from ltlsafe.verify.backends.storm import build_model
-from ltlsafe.verify.dtmc import DTMC
+from ltlsafe.verify.check.backends.storm import build_model
+from ltlsafe.verify.model.dtmc import DTMC
 
 
 def transition_intervals(

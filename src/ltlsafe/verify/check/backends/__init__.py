@@ -13,6 +13,8 @@ from ltlsafe.errors import ConfigError
 
 BACKENDS = ("storm", "prism", "builtin")
 """Every backend name, in the order `--backend all` runs them."""
+BACKEND_CHOICES = (*BACKENDS, "all")
+"""What ``ltlsafe verify --backend`` accepts: a backend, or ``all`` (every one available)."""
 
 
 def load_backend(name: str) -> ModuleType:
@@ -23,4 +25,4 @@ def load_backend(name: str) -> ModuleType:
     """
     if name not in BACKENDS:
         raise ConfigError(f"unknown backend {name!r}; choose one of: {', '.join(BACKENDS)}")
-    return importlib.import_module(f"ltlsafe.verify.backends.{name}")
+    return importlib.import_module(f"ltlsafe.verify.check.backends.{name}")

@@ -1,7 +1,7 @@
 """Explicit MDPs from an environment's transition model: the model alone and its product with a spec.
 
 :func:`build_product` explores, breadth first and vectorised per frontier chunk, every
-state of the product of the model (:class:`~ltlsafe.verify.induced.TransitionModel`) with
+state of the product of the model (:class:`~ltlsafe.verify.build.induced.TransitionModel`) with
 the spec's monitor (:class:`~ltlsafe.logic.Monitor`) reachable from the initial states under
 *any* joint actions. A product state is ``(model state, monitor state, violated)``: the
 monitor steps on the labels of each outcome (exactly as the constraint layer does during
@@ -32,7 +32,7 @@ import scipy.sparse as sp
 
 from ltlsafe.errors import ConfigError
 from ltlsafe.logic import Monitor, Verdict
-from ltlsafe.verify.induced import TransitionModel
+from ltlsafe.mdp.model import TransitionModel
 
 __all__ = ["ExplicitMDP", "ProductMDP", "build_product"]
 

@@ -2,7 +2,7 @@
 
 A trajectory DTMC is built from the evaluation episodes under each candidate abstraction
 and checked; the same properties are then measured on ``N`` fresh episodes of the policy
-(:mod:`ltlsafe.verify.fresh`, evaluated per episode by :mod:`ltlsafe.verify.trace_check`),
+(:mod:`ltlsafe.verify.sampling.fresh`, evaluated per episode by :mod:`ltlsafe.verify.properties.trace_check`),
 with a 95 % confidence interval: Student t for expectations, Wilson for probabilities
 (:mod:`ltlsafe.stats`). A prediction is *covered* when it lies in that interval.
 
@@ -11,7 +11,7 @@ Candidates: :data:`GENERIC_CANDIDATES` (the paper's ``exact`` mapping, ``labels`
 environment's named abstractions (its profile's ``abstractions``). Why it matters: on
 continuous observations ``exact`` gives one state per recorded step, so the chain restates
 the sample. By flow conservation every count-based abstraction reproduces the sample's
-*expected totals* (:func:`~ltlsafe.verify.from_trajectories.build_dtmc_from_trajectories`);
+*expected totals* (:func:`~ltlsafe.verify.build.from_trajectories.build_dtmc_from_trajectories`);
 the abstractions differ in probabilities (``P=? [G !φ]``, bounded reachability), where
 merging states creates paths no recorded episode took.
 
@@ -19,7 +19,7 @@ Score of a candidate: the mean over properties of ``|predicted − observed| / h
 interval's half-width, at least :data:`SCORE_FLOOR` of the value's scale), so a score ≤ 1
 means "within the interval on average". The *validated best* is the lowest score among
 candidates whose states are visited once in at most half the cases
-(:data:`~ltlsafe.verify.from_trajectories.RESTATES_SAMPLE_FRACTION`); scores within
+(:data:`~ltlsafe.verify.build.from_trajectories.RESTATES_SAMPLE_FRACTION`); scores within
 :data:`TIE_TOLERANCE` of it are ties, won by the finer chain; ``None`` when no candidate
 generalises. How stable the pick is: the share of bootstrap resamples of the fresh
 episodes in which the same candidate wins (``stability``).
@@ -38,12 +38,17 @@ import pandas as pd
 from ltlsafe.errors import LtlsafeError
 from ltlsafe.rundir import RunDir
 from ltlsafe.stats import Estimate
-from ltlsafe.verify.fresh import VALIDATION_SEED_OFFSET, RunFacts, default_seed, fresh_batches
-from ltlsafe.verify.from_trajectories import (
+from ltlsafe.verify.build.from_trajectories import (
     RESTATES_SAMPLE_FRACTION,
     build_dtmc_from_trajectories,
 )
-from ltlsafe.verify.trace_check import episode_samples, estimate
+from ltlsafe.verify.properties.trace_check import episode_samples, estimate
+from ltlsafe.verify.sampling.fresh import (
+    VALIDATION_SEED_OFFSET,
+    RunFacts,
+    default_seed,
+    fresh_batches,
+)
 
 #: Abstractions every environment is validated with: name → form (verify.abstraction).
 GENERIC_CANDIDATES: dict[str, str] = {

@@ -7,7 +7,7 @@ neither that rows sum to one (stormpy #337) nor that rewards are non-negative (s
 and a silently wrong chain gives silently wrong probabilities.
 
 PRISM files (explicit ``.tra``/``.lab``/``.srew`` and PRISM-language ``.pm``/``.props``) are
-read and written by :mod:`ltlsafe.verify.prism_files`.
+read and written by :mod:`ltlsafe.verify.model.prism_io`.
 """
 
 from __future__ import annotations
@@ -134,7 +134,7 @@ class DTMC:
 
         Skips the O(nnz) numeric checks and the canonicalisation (the matrix is taken as
         is); the shape and name checks still run. Only for callers that guarantee, by how
-        they build the parts (see :func:`ltlsafe.verify.from_trajectories.
+        they build the parts (see :func:`ltlsafe.verify.build.from_trajectories.
         build_dtmc_from_trajectories`, whose tests also run the full validation on its
         output):
 

@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 
 from ltlsafe.errors import LtlsafeError
-from ltlsafe.verify.dtmc import DTMC
-from ltlsafe.verify.properties import Not, ProbQuery, Property
+from ltlsafe.verify.model.dtmc import DTMC
+from ltlsafe.verify.properties.parser import Not, ProbQuery, Property
 
 PRECISION = "1e-10"
 """Relative precision of Storm's value iteration (a decimal string: an exact Rational)."""
@@ -66,7 +66,7 @@ def build_model(dtmc: DTMC, *, intervals: tuple[Any, Any] | None = None) -> Any:
         dtmc: The chain (its labels, ``init`` from the initial distribution, its rewards).
         intervals: ``(lower, upper)`` CSR matrices with one common sparsity pattern: build a
             ``SparseDtmc[Interval]`` whose transitions are these intervals instead of
-            ``dtmc.transitions`` (:mod:`ltlsafe.verify.intervals`).
+            ``dtmc.transitions`` (:mod:`ltlsafe.verify.check.intervals`).
     """
     stormpy = _stormpy()
     if intervals is None:

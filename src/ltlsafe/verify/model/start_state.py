@@ -25,8 +25,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from ltlsafe.verify.dtmc import DTMC, DTMCError
-from ltlsafe.verify.properties import (
+from ltlsafe.verify.model.dtmc import DTMC, DTMCError
+from ltlsafe.verify.properties.parser import (
     BinOp,
     Const,
     Label,
@@ -106,7 +106,7 @@ def _rename_in_property(prop: Property, old: str, new: str) -> Property:
     return replace(prop, right=right, left=rename_label(prop.left, old, new))
 
 
-def with_start_state(dtmc: DTMC, properties: Sequence[Property]) -> tuple[DTMC, list[Property]]:
+def add_start_state(dtmc: DTMC, properties: Sequence[Property]) -> tuple[DTMC, list[Property]]:
     """The chain with a start state labelled :data:`START_LABEL`, the original initial states
     labelled :data:`INIT_LABEL`, and the properties rewritten (:func:`from_start_state`).
 

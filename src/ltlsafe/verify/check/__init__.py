@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from ltlsafe.verify.backends import BACKENDS, load_backend
-from ltlsafe.verify.dtmc import DTMC
-from ltlsafe.verify.properties import Property, resolve
+from ltlsafe.verify.check.backends import BACKENDS, load_backend
+from ltlsafe.verify.model.dtmc import DTMC
+from ltlsafe.verify.properties.parser import Property, resolve
 
 
 def resolve_all(dtmc: DTMC, properties: Sequence[str | Property]) -> list[Property]:
@@ -25,7 +25,7 @@ def check(dtmc: DTMC, properties: Sequence[str | Property], backend: str = "stor
 
     Args:
         dtmc: the chain.
-        properties: PRISM-syntax strings (see :mod:`ltlsafe.verify.properties`) or
+        properties: PRISM-syntax strings (see :mod:`ltlsafe.verify.properties.parser`) or
             parsed properties; a single string is accepted too.
         backend: ``"storm"``, ``"prism"`` or ``"builtin"``.
 

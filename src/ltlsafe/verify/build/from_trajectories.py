@@ -1,7 +1,7 @@
 """Build a DTMC from recorded trajectories under a state abstraction (the paper's step 4).
 
 Every recorded step (row) is mapped to an abstract state by an abstraction
-(:mod:`ltlsafe.verify.abstraction`): the state the agent is in *before* the step. The
+(:mod:`ltlsafe.verify.build.abstraction`): the state the agent is in *before* the step. The
 DTMC's transition probabilities are the normalised counts of consecutive states.
 
 Labels belong to the state a step *enters*. A step's labels (``label:<name>``, and
@@ -65,14 +65,14 @@ from ltlsafe.rundir.trajectories import (
     trajectory_columns,
     validate_trajectories,
 )
-from ltlsafe.verify.abstraction import (
+from ltlsafe.verify.build.abstraction import (
     Abstraction,
     AbstractKeys,
     KeyFunction,
     factorize_rows,
     parse_abstraction,
 )
-from ltlsafe.verify.dtmc import DTMC, PRISM_KEYWORDS
+from ltlsafe.verify.model.dtmc import DTMC, PRISM_KEYWORDS
 
 #: The trajectory chain's own label names (a recorded label may only use one if it means
 #: the same; see :func:`step_labels`).

@@ -1,0 +1,6 @@
+"""MDP solving on an environment's exact model: the transition-model interface
+(:mod:`.model`), its product with an LTL monitor (:mod:`.product`) and optimal and
+optimal-safe policies on that product (:mod:`.solve`).
+
+It sits above ``train`` and below ``verify``: it solves models, it does not verify runs.
+"""
