@@ -72,7 +72,9 @@ class EnvProfile:
         properties: The default property set (the run's spec is added by the verifier).
         summary_metrics: ``eval/summary.json`` metric name → column summed per episode.
         model: ``module:Class`` of the exact transition model (constructed with the
-            environment options), or ``None`` when the environment has none.
+            environment options), or ``module:function`` returning an
+            :class:`~ltlsafe.envs.explicit_model.ExplicitModel`, or ``None`` when the
+            environment has none.
         policy: ``module:Class`` of the environment's own SB3 policy (an
             ``ActorCriticPolicy`` subclass taking ``env_options``), used when a config
             names none; ``None`` = SB3's ``MlpPolicy``.
@@ -148,15 +150,27 @@ class EnvProfile:
 
         return gymnasium.make(self.gym_id, render_mode=render_mode, **dict(options or {}))
 
+    def model_available(self, options: Mapping[str, Any] | None = None) -> bool:
+        """Whether an exact model exists under the given options (a Gymnasium profile also
+        reads the config's ``model`` hook)."""
+        return self.has_model
+
     def make_model(self, options: Mapping[str, Any] | None = None) -> Any:
         """The exact transition model under the given options.
+
+        ``model`` may also name a function returning an
+        :class:`~ltlsafe.envs.explicit_model.ExplicitModel`; it is then wrapped as an
+        :class:`~ltlsafe.envs.explicit_model.ExplicitTransitionModel` (with the step counter
+        when the model has a step limit).
 
         Raises:
             ConfigError: The environment has no model.
         """
         if self.model is None:
             raise ConfigError(f"environment {self.name!r} has no exact transition model")
-        return _load(self.model)(**dict(options or {}))
+        from ltlsafe.envs.explicit_model import as_transition_model
+
+        return as_transition_model(_load(self.model)(**dict(options or {})))
 
     def make_policy(self, name: str, options: Mapping[str, Any] | None = None) -> Any:
         """The reference policy ``name`` under the given environment options.

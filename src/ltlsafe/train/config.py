@@ -61,6 +61,9 @@ class TrainConfig:
     shield_simulate: bool = False
     """Gymnasium environments in mode ``shield`` without ``predict_labels``: predict a candidate action's labels by stepping a copy (the env's clone/restore, else copy.deepcopy); only right for deterministic environments."""
 
+    model: str = ""
+    """Gymnasium environments: ``module:function`` called with the unwrapped environment, returning an ``ltlsafe.envs.explicit_model.ExplicitModel`` (the exact model ``verify --induced`` and ``ltlsafe optimal`` use); empty = the environment's own table ``P`` or transition matrix, when it has one."""
+
     spec: str = ""
     """LTL safety spec over the environment's labels; empty = the environment's default (the paper's ``G !collision`` / ``G !exceed``)."""
 
@@ -302,6 +305,7 @@ class TrainConfig:
             "labelling": bool(self.labelling.strip()),
             "vec_env": self.vec_env != "dummy",
             "shield_simulate": self.shield_simulate,
+            "model": bool(self.model.strip()),
         }
         for name, used in given.items():
             if used and name not in profile.config_options:
@@ -314,9 +318,9 @@ class TrainConfig:
         if not isinstance(self.env_kwargs, dict):
             raise ConfigError("env_kwargs: must be a mapping of gymnasium.make arguments")
         wrapper_specs("wrappers", self.wrappers)
-        for name in ("labelling", "abstraction"):
+        for name in ("labelling", "abstraction", "model"):
             value = getattr(self, name).strip()
-            if name == "labelling" and value and ":" not in value:
+            if name in ("labelling", "model") and value and ":" not in value:
                 raise ConfigError(f"{name}: expected module:function, got {value!r}")
         if profile.config_options and self.env_options:
             raise ConfigError(

@@ -28,7 +28,9 @@ The chain, per explored state ``s``:
   *enters* (any incoming transition with positive probability; the built-in models' labels
   are functions of the entered state, so this is exact); ``done`` marks the terminal
   states; ``cut`` is empty (the model has no step limit) and is kept so that the default
-  properties ``F ("done" | "cut")`` apply to both kinds of DTMC; the safety labels exist
+  properties ``F ("done" | "cut")`` apply to both kinds of DTMC (a model that carries the
+  step counter, :mod:`ltlsafe.envs.explicit_model`, reports ``cut`` on the transitions the
+  step limit ends, and those states are ``cut``, not ``done``); the safety labels exist
   even when never entered.
 
 Not covered: the monitor (``cost``/``violated``) and observation augmentation by the
@@ -447,10 +449,13 @@ def _assemble(
         for h in hits:
             mask[h] = True
         labels[name] = mask
+    # A model with a step counter labels the states where the step limit cut the episode
+    # ``cut``; those are absorbing too, but not ``done`` (the episode did not terminate).
+    cut = labels.pop("cut", np.zeros(n, dtype=bool))
     done = np.zeros(n, dtype=bool)
     done[term_ids] = True
-    labels["done"] = done
-    labels["cut"] = np.zeros(n, dtype=bool)
+    labels["done"] = done & ~cut
+    labels["cut"] = cut
     for name in safety_labels:
         labels.setdefault(name, np.zeros(n, dtype=bool))
     return DTMC(transitions, initial, labels, rewards, state_keys=states_all), int(term_ids.size)

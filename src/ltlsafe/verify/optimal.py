@@ -358,10 +358,12 @@ class OptimalReport:
 def _model_and_product(config: Any) -> tuple[Any, ProductMDP]:
     """The profile and the explored product of a config (one-line errors first)."""
     profile = config.profile
-    if not profile.has_model:
+    options = config.core_options
+    if not profile.model_available(options):
         raise ConfigError(
             f"env: environment {profile.name!r} has no exact transition model (its profile's "
-            "`model` is empty), which optimal reference policies need"
+            "`model` is empty; a Gymnasium environment needs a P table, a transition matrix "
+            "or a config `model: module:function`), which optimal reference policies need"
         )
     if not 0.0 <= config.gamma < 1.0:
         raise ConfigError(
@@ -370,7 +372,11 @@ def _model_and_product(config: Any) -> tuple[Any, ProductMDP]:
     config.check_environment()  # options, spec and its labels
     from ltlsafe.logic import compile as compile_ltl
 
-    model = profile.make_model(config.env_options)
+    model = profile.make_model(options)
+    # The objective is the infinite-horizon discounted return (see the module docstring):
+    # a model that can carry the step counter is solved without it.
+    untimed = getattr(model, "untimed", None)
+    model = untimed() if callable(untimed) else model
     return profile, build_product(model, compile_ltl(config.resolved_spec), profile.rewards)
 
 
@@ -399,7 +405,7 @@ def compute_optimal(config: Any, *, backend: str = "builtin") -> OptimalReport:
     penalised = solve(mdp, gamma, reward=mdp.reward - coef * mdp.cost)
     timings["solve"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    horizon = profile.horizon(config.env_options)
+    horizon = profile.horizon(config.core_options)
 
     def row(policy: np.ndarray, values: np.ndarray) -> PolicyRow:
         value = float(mdp.initial[starts] @ values[starts])  # the objective at the start

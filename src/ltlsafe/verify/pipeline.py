@@ -431,19 +431,27 @@ def _induced_chain(
     from ltlsafe.verify.induced import InducedError, build_induced_dtmc, sb3_policy
 
     profile, config, run = facts.profile, facts.config, facts.run
-    if profile is None or not profile.has_model:
+    options = profile.core_options(config) if profile is not None else {}
+    if profile is None or not profile.model_available(options):
         with_model = [n for n in profile_names() if (p := find_profile(n)) and p.has_model]
         raise InducedError(
             f"--induced needs an environment with a transition model "
-            f"({', '.join(with_model) or 'none registered'}); this run's env is {facts.env!r}"
+            f"({', '.join(with_model) or 'none registered'}, a Gymnasium environment with a "
+            f"P table or transition matrix, or a config model hook); this run's env is "
+            f"{facts.env!r}"
         )
     if config.get("product_obs") or config.get("mode") == "shield":
         raise InducedError(
             "--induced does not cover product_obs or shield runs (the policy then depends on "
             "the monitor state); verify those from trajectories"
         )
-    options = dict(config.get("env_options") or {})
     model = profile.make_model(options)
+    if getattr(model, "labels_follow_state", True) is False:
+        raise InducedError(
+            "--induced: the labelling gives transitions into the same model state different "
+            "labels (it reads the action or hidden state), and an induced chain labels "
+            "states; verify this run from trajectories"
+        )
     if deterministic is None:
         deterministic = bool(facts.metadata.get("deterministic", False))
     if run.policy == "random":

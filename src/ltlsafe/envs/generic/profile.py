@@ -5,7 +5,9 @@ A config's ``env: gym:MiniGrid-LavaGapS7-v0`` (or a bare Gymnasium id such as
 under that string: the generic layers read it like a built-in profile. It knows no more than
 any Gymnasium environment tells: no default spec (the config gives one), no reward
 structures beyond ``steps`` and ``cost`` (the generic property set: expected steps, expected
-cost, P(done), P(done ≤ k) and P(spec)), no exact model. The core is
+cost, P(done), P(done ≤ k) and P(spec)). Its exact model, where there is one, is read from
+the environment (a toy-text ``P`` table, a transition matrix) or from the config's ``model``
+hook (:mod:`ltlsafe.envs.generic.models`). The core is
 :class:`~ltlsafe.envs.generic.core.GymCore`, built from the config fields listed in
 :data:`CONFIG_OPTIONS`; the step limit is read from the environment (its ``TimeLimit``, a
 ``max_steps`` attribute, or ``duration × policy_frequency`` as highway-env configures it).
@@ -25,10 +27,13 @@ from ltlsafe.errors import ConfigError
 #: A config's ``env`` prefix for a Gymnasium id.
 GYM_PREFIX = "gym:"
 #: The config fields a generic core takes as its options.
-CONFIG_OPTIONS = ("env_kwargs", "wrappers", "labelling", "vec_env", "shield_simulate")
+CONFIG_OPTIONS = ("env_kwargs", "wrappers", "labelling", "vec_env", "shield_simulate", "model")
+#: The options that only the exact model reads (not the core, not the single env).
+MODEL_OPTIONS = ("model",)
 #: Step limit when the environment declares none.
 FALLBACK_HORIZON = 1000
 _HORIZONS: dict[str, int] = {}
+_HAS_MODEL: dict[str, bool] = {}
 
 
 @dataclass(frozen=True)
@@ -39,7 +44,7 @@ class GymProfile(EnvProfile):
         """The :class:`~ltlsafe.envs.generic.core.GymCore` of ``num_envs`` copies."""
         from ltlsafe.envs.generic.core import GymCore
 
-        opts = _core_kwargs(options)
+        opts = _core_kwargs(options, drop=MODEL_OPTIONS)
         return GymCore(int(num_envs), env_id=self.gym_id, **opts)
 
     def make_env(
@@ -48,9 +53,43 @@ class GymProfile(EnvProfile):
         """One labelled, flattened copy (what a trained model acts in)."""
         from ltlsafe.envs.generic.single import make_env
 
-        opts = _core_kwargs(options)
-        opts.pop("vec_env", None)
+        opts = _core_kwargs(options, drop=("vec_env", *MODEL_OPTIONS))
         return make_env(self.gym_id, render_mode=render_mode, **opts)
+
+    @property
+    def has_model(self) -> bool:
+        """Whether the environment itself has an exact model (a ``P`` table or a transition
+        matrix; a config's ``model`` hook is :meth:`model_available`)."""
+        if self.gym_id not in _HAS_MODEL:
+            from ltlsafe.envs.generic.models import model_kind
+            from ltlsafe.envs.generic.single import gym_make
+
+            try:
+                env = gym_make(self.gym_id)
+            except ConfigError:
+                return False
+            try:
+                _HAS_MODEL[self.gym_id] = model_kind(env) is not None
+            finally:
+                env.close()
+        return _HAS_MODEL[self.gym_id]
+
+    def model_available(self, options: Mapping[str, Any] | None = None) -> bool:
+        """Whether an exact model exists under ``options`` (the config's ``model`` hook, or
+        the environment's own)."""
+        return bool(str((options or {}).get("model") or "").strip()) or self.has_model
+
+    def make_model(self, options: Mapping[str, Any] | None = None) -> Any:
+        """The exact model under ``options``, with the step counter when there is a step
+        limit (:class:`~ltlsafe.envs.explicit_model.ExplicitTransitionModel`).
+
+        Raises:
+            ConfigError: no model (the message says how to name one), or a malformed one.
+        """
+        from ltlsafe.envs.explicit_model import ExplicitTransitionModel
+        from ltlsafe.envs.generic.models import gym_model
+
+        return ExplicitTransitionModel(gym_model(self.gym_id, _core_kwargs(options)))
 
     def horizon(self, options: Mapping[str, Any] | None = None) -> int:
         """The environment's step limit under ``env_kwargs`` and ``wrappers``."""
@@ -61,8 +100,8 @@ class GymProfile(EnvProfile):
         return _HORIZONS[key]
 
 
-def _core_kwargs(options: Mapping[str, Any] | None) -> dict[str, Any]:
-    opts = dict(options or {})
+def _core_kwargs(options: Mapping[str, Any] | None, drop: tuple[str, ...] = ()) -> dict[str, Any]:
+    opts = {k: v for k, v in (options or {}).items() if k not in drop}
     unknown = sorted(set(opts) - set(CONFIG_OPTIONS))
     if unknown:
         raise ConfigError(
