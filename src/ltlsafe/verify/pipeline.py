@@ -151,7 +151,8 @@ def verify_run(
         dtmc_dir.mkdir(parents=True, exist_ok=True)
         trajectory.files = write_dtmc_files(built.dtmc, dtmc_dir / "trajectory", checked)
         if induced_report is not None and induced_dtmc is not None:
-            induced_report.files = write_dtmc_files(induced_dtmc, dtmc_dir / "induced", checked)
+            usable = {k: v for k, v in checked.items() if k not in (induced_report.skipped or {})}
+            induced_report.files = write_dtmc_files(induced_dtmc, dtmc_dir / "induced", usable)
         _remove_stale_files(dtmc_dir, [trajectory.files, (induced_report or trajectory).files])
     report.timings["total_seconds"] = time.perf_counter() - t_start
     if write:
