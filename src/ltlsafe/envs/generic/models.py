@@ -243,7 +243,7 @@ def matrix_model(unwrapped: Any, labeller: Labeller, *, source: str = "env") -> 
         s, a = np.argwhere(np.isnan(dense))[0][:2]
         raise ConfigError(f"model ({where}): state {s}, action {a}: a probability is NaN")
     k = max(int((dense != 0).sum(axis=2).max()), 1)
-    order = np.argsort(-(dense != 0), axis=2, kind="stable")[:, :, :k]
+    order = np.argsort(dense == 0, axis=2, kind="stable")[:, :, :k]  # nonzeros first
     prob = np.take_along_axis(dense, order, axis=2)
     nxt = np.where(prob != 0, order, np.arange(n)[:, None, None]).astype(np.int64)
     terminal = _terminal_states(unwrapped, dense, n)
