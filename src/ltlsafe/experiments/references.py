@@ -88,7 +88,7 @@ def write_references(cells: Sequence[Cell], out_dir: str | Path) -> dict[str, An
     bound = profile.lower_bound(episode_seeds, config.env_options)
     if bound is not None:
         out["lower_bound"] = {"steps_to_finish": float(np.mean(bound))}
-    if profile.has_model:
+    if profile.model_available(config.core_options):
         from ltlsafe.verify.optimal import optimal_references
 
         # The cells' own training config (spec, options, γ, penalty): what PPO optimises.
