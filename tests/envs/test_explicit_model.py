@@ -121,9 +121,19 @@ def test_labels_that_depend_on_the_action_are_detected() -> None:
     assert not model.labels_follow_state
 
 
+def chain_model_function(step_limit: int = 5) -> ExplicitModel:
+    """A profile's ``model``: a function of the environment options."""
+    return _chain_model(step_limit=step_limit)
+
+
 def test_a_profile_model_function_is_wrapped() -> None:
-    profile = get_profile("nuclear")
-    assert profile.model_available({}) is profile.has_model is True
+    from ltlsafe.envs.profile import EnvProfile
+
+    profile = EnvProfile("chain", "x/Chain-v0", "m:C", "", model=f"{HERE}:chain_model_function")
+    assert profile.model_available({})
+    model = profile.make_model({"step_limit": 4})
+    assert isinstance(model, ExplicitTransitionModel) and model.horizon == 4
+    assert get_profile("nuclear").model_available({})  # a model class stays as it is
 
 
 # ----------------------------------------------------------------------- toy text
