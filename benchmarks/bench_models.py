@@ -47,7 +47,7 @@ def main() -> None:
     """Time every case and print the table."""
     from ltlsafe.envs.explicit_model import ExplicitTransitionModel
     from ltlsafe.envs.generic.models import gym_model
-    from ltlsafe.verify.induced import build_induced_dtmc
+    from ltlsafe.verify.build.induced import build_induced_dtmc
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)

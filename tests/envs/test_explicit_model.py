@@ -14,7 +14,7 @@ from ltlsafe.envs.generic.models import gym_model, matrix_model, table_model
 from ltlsafe.envs.profile import get_profile
 from ltlsafe.errors import ConfigError
 from ltlsafe.train import TrainConfig
-from ltlsafe.verify.induced import build_induced_dtmc
+from ltlsafe.verify.build.induced import build_induced_dtmc
 
 HERE = __name__
 

@@ -17,11 +17,12 @@ import pytest
 from ltlsafe.cli import main
 from ltlsafe.envs.profile import get_profile
 from ltlsafe.logic import compile as compile_ltl
+from ltlsafe.mdp.product import build_product
+from ltlsafe.mdp.solve import reach_probability
 from ltlsafe.stats import proportion_ci
 from ltlsafe.verify import check
-from ltlsafe.verify.induced import build_induced_dtmc
-from ltlsafe.verify.optimal import _config_from, compute_optimal, reach_probability
-from ltlsafe.verify.product import build_product
+from ltlsafe.verify.build.induced import build_induced_dtmc
+from ltlsafe.verify.optimal import _config_from, compute_optimal
 
 LABELLING = "ltlsafe.envs.examples.toy_text:frozen_lake"
 #: A known-good policy for slippery 4x4 (0 left, 1 down, 2 right, 3 up), one action per cell.
