@@ -31,7 +31,8 @@ nav:
       - ltlsafe.logic: api/logic.md
       - ltlsafe.safety: api/safety.md
       - ltlsafe.envs: api/envs.md
-      - ltlsafe.train: api/train.md
+      - ltlsafe.train, ltlsafe.config: api/train.md
+      - ltlsafe.rollout, ltlsafe.mdp: api/rollout.md
       - ltlsafe.verify: api/verify.md
       - ltlsafe.stats and errors: api/core.md
 plugins:

@@ -55,8 +55,8 @@ def _bare(n: int) -> Any:
 
 
 def _constrained(n: int, mode: str) -> Any:
-    from ltlsafe.train.config import TrainConfig
-    from ltlsafe.train.run import build_venv
+    from ltlsafe.config import TrainConfig
+    from ltlsafe.rollout.venv import build_venv
 
     config = TrainConfig.from_dict({**CONFIG, "mode": mode, "n_envs": n, "batch_size": 2 * n})
     return build_venv(config, seed=0)

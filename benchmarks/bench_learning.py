@@ -205,7 +205,7 @@ def main() -> None:
     parser.add_argument("--json", type=Path, help="also write the raw figures")
     args = parser.parse_args()
 
-    from ltlsafe.train.config import apply_overrides
+    from ltlsafe.config import apply_overrides
 
     overrides = apply_overrides({}, args.overrides)
     curve = [] if args.quick else [10_000, 20_000, 30_000, 60_000, 120_000, 200_000]

@@ -158,8 +158,8 @@ def _sb3_defaults_timed(timesteps: int, seed: int = 0) -> tuple[float, float]:
 
 
 def _env_side(mode: str, steps: int = 400, n: int = 32) -> float:
+    from ltlsafe.rollout.venv import build_venv
     from ltlsafe.train import TrainConfig
-    from ltlsafe.train.run import build_venv
 
     venv = build_venv(TrainConfig.from_dict({"mode": mode, "n_envs": n}))
     rng = np.random.default_rng(0)
@@ -185,7 +185,7 @@ class _ProbsProbe:
         self.steps = 0
 
     def __enter__(self) -> _ProbsProbe:
-        from ltlsafe.train.vec_env import ConstrainedVecEnv
+        from ltlsafe.rollout.vec_env import ConstrainedVecEnv
 
         self._cls = ConstrainedVecEnv
         self._probs, self._step = ConstrainedVecEnv._policy_probs, ConstrainedVecEnv.step_wait

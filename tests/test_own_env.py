@@ -92,7 +92,7 @@ def test_minigrid_train_evaluate_verify_sweep_report(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_subproc_copies_step_as_the_dummy_ones() -> None:
     pytest.importorskip("minigrid", reason=EXTRA)
-    from ltlsafe.train.config import TrainConfig, make_core
+    from ltlsafe.config import TrainConfig, make_core
 
     steps = []
     for vec_env in ("dummy", "subproc"):
@@ -112,8 +112,8 @@ def test_subproc_copies_step_as_the_dummy_ones() -> None:
 @pytest.mark.slow
 def test_highway_steps_through_the_constraint_layer() -> None:
     pytest.importorskip("highway_env", reason=EXTRA)
-    from ltlsafe.train.config import TrainConfig
-    from ltlsafe.train.run import build_venv
+    from ltlsafe.config import TrainConfig
+    from ltlsafe.rollout.venv import build_venv
 
     config = TrainConfig.from_dict(
         {

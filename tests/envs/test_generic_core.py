@@ -18,10 +18,10 @@ import pytest
 from gymnasium import spaces
 
 from ltlsafe.cli import main
+from ltlsafe.config import TrainConfig
 from ltlsafe.envs.profile import get_profile
 from ltlsafe.errors import ConfigError, LabelError
-from ltlsafe.train.config import TrainConfig
-from ltlsafe.train.run import build_venv
+from ltlsafe.rollout.venv import build_venv
 
 TOY = "ltlsafe-tests/Toy-v0"
 CLONE = "ltlsafe-tests/ToyClone-v0"

@@ -10,7 +10,7 @@ import pytest
 
 from ltlsafe.envs.serving.core import ServingRobotsCore
 from ltlsafe.envs.serving.heuristic import HeuristicPolicy, arrival_lower_bound
-from ltlsafe.train.evaluate import RandomPolicy
+from ltlsafe.rollout.actors import RandomPolicy
 
 SEEDS = list(range(1_000_000, 1_000_064))  # the first evaluation seeds of a seed-0 run
 

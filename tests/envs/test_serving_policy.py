@@ -135,9 +135,9 @@ def test_it_learns_to_serve_close_to_the_heuristic(tmp_path: Path) -> None:
 def test_shield_ties_reuse_the_rollouts_own_distribution(tmp_path: Path) -> None:
     from stable_baselines3 import PPO
 
-    from ltlsafe.train.config import TrainConfig
-    from ltlsafe.train.hooks import action_probabilities
-    from ltlsafe.train.run import build_venv
+    from ltlsafe.config import TrainConfig
+    from ltlsafe.rollout.sb3_hooks import action_probabilities
+    from ltlsafe.rollout.venv import build_venv
 
     venv = build_venv(
         TrainConfig.from_dict({"env": "serving", "mode": "shield", "n_envs": 4, "batch_size": 64})
@@ -181,7 +181,7 @@ def test_the_shared_distribution_is_sb3s_multicategorical_batched() -> None:
 def test_the_policy_uses_the_shared_distribution_and_the_shield_reads_it() -> None:
     from gymnasium import spaces
 
-    from ltlsafe.train.hooks import action_probabilities
+    from ltlsafe.rollout.sb3_hooks import action_probabilities
 
     policy = ServingPolicy(
         spaces.Box(-1, 20, (19,), np.float32), spaces.MultiDiscrete([8, 8, 8]), lambda _: 1e-3

@@ -10,9 +10,9 @@ import pytest
 import yaml
 
 from ltlsafe.cli import main
+from ltlsafe.config import TrainConfig
 from ltlsafe.experiments.grid import expand
 from ltlsafe.experiments.sweep import run_sweep
-from ltlsafe.train.config import TrainConfig
 
 FAKE = "ltlsafe.experiments.fake:fake_cell"
 # The sweep: block a sets learning_rate, block b does not.

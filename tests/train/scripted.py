@@ -8,8 +8,8 @@ import numpy as np
 from gymnasium import spaces
 
 from ltlsafe.logic import compile as compile_ltl
+from ltlsafe.rollout.vec_env import ConstrainedVecEnv
 from ltlsafe.safety.layer import ConstraintLayer
-from ltlsafe.train.vec_env import ConstrainedVecEnv
 
 
 class ScriptedCore:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from ltlsafe.rollout.episodes import rollout
+from ltlsafe.rollout.venv import build_venv
 from ltlsafe.train import TrainConfig
-from ltlsafe.train.evaluate import rollout
-from ltlsafe.train.run import build_venv
 
 
 class RowWise:

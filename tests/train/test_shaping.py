@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ltlsafe.config import TrainConfig
 from ltlsafe.envs.serving.heuristic import HeuristicPolicy
 from ltlsafe.errors import ConfigError
-from ltlsafe.train.config import TrainConfig
-from ltlsafe.train.run import build_venv
+from ltlsafe.rollout.venv import build_venv
 
 
 def test_shaped_and_unshaped_discounted_returns_differ_by_the_telescoped_potential() -> None:

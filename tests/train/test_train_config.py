@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from ltlsafe.config import TrainConfig, apply_overrides, describe_fields, field_help
 from ltlsafe.errors import ConfigError
-from ltlsafe.train.config import TrainConfig, apply_overrides, describe_fields, field_help
 
 
 def test_yaml_load_with_dotted_and_typed_overrides(tmp_path: Path) -> None:

@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 
 from ltlsafe.cli import main
+from ltlsafe.config import MAX_SEED, TrainConfig
 from ltlsafe.errors import ConfigError
 from ltlsafe.rundir import MODEL_FILES, RunDir
-from ltlsafe.train.config import MAX_SEED, TrainConfig
 
 TINY = [
     "total_timesteps=64",
@@ -238,7 +238,7 @@ def _damaged_models(good: Path, tmp_path: Path) -> dict[str, Path]:
 
 
 def test_load_model_rejects_damaged_files_in_one_line(trained: Path, tmp_path: Path) -> None:
-    from ltlsafe.train.model_io import load_model
+    from ltlsafe.rollout.model_io import load_model
 
     for name, path in _damaged_models(trained / "model.zip", tmp_path).items():
         with pytest.raises(ConfigError) as info:
@@ -251,8 +251,8 @@ def test_load_model_rejects_damaged_files_in_one_line(trained: Path, tmp_path: P
 
 
 def test_load_model_checks_the_spaces(trained: Path) -> None:
-    from ltlsafe.train.model_io import load_model
-    from ltlsafe.train.run import build_venv
+    from ltlsafe.rollout.model_io import load_model
+    from ltlsafe.rollout.venv import build_venv
 
     config = TrainConfig.from_dict(json.loads((trained / "config.json").read_text()))
     assert load_model(trained / "model.zip", env=build_venv(config, num_envs=2)) is not None

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 from scripted import ScriptedCore, scripted_venv
 
-from ltlsafe.train.config import TrainConfig
-from ltlsafe.train.hooks import action_probabilities
-from ltlsafe.train.run import build_venv
-from ltlsafe.train.vec_env import ConstrainedVecEnv  # noqa: F401  (scripted_venv builds it)
+from ltlsafe.config import TrainConfig
+from ltlsafe.rollout.sb3_hooks import action_probabilities
+from ltlsafe.rollout.vec_env import ConstrainedVecEnv  # noqa: F401  (scripted_venv builds it)
+from ltlsafe.rollout.venv import build_venv
 
 
 def test_sb3_step_semantics_and_final_step_cost() -> None:

@@ -224,7 +224,7 @@ SMALL = {"layout": "hub", "visit_target": 1, "room4_limit": 1}
 
 
 def _config(**options: Any) -> Any:
-    from ltlsafe.train.config import TrainConfig
+    from ltlsafe.config import TrainConfig
 
     return TrainConfig.from_dict({"env": "nuclear", "env_options": options})
 

@@ -21,7 +21,7 @@ STUDY = Path(ltlsafe.__file__).parent / "configs" / "nuclear.yaml"
 
 
 def _config(**changes: Any) -> Any:
-    from ltlsafe.train.config import TrainConfig
+    from ltlsafe.config import TrainConfig
 
     return TrainConfig.from_dict({"env": "nuclear", **changes})
 

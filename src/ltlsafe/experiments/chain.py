@@ -74,7 +74,7 @@ class Task:
 
 def budget(cell: Cell) -> int:
     """The cell's ``total_timesteps`` (the training default when it sets none)."""
-    from ltlsafe.train.config import TrainConfig
+    from ltlsafe.config import TrainConfig
 
     value = cell.config().get("total_timesteps", TrainConfig.total_timesteps)
     try:
@@ -89,7 +89,7 @@ def chain_key(cell: Cell) -> str | None:
     A cell whose training config does not validate runs alone (it fails in its worker, as
     it would unchained); so does one whose learning rate or clip range is a schedule.
     """
-    from ltlsafe.train.config import TrainConfig
+    from ltlsafe.config import TrainConfig
     from ltlsafe.train.run import constant_schedules
 
     try:
@@ -186,7 +186,7 @@ def execute_chain(
 
 
 def _logs_tensorboard(cell: Cell) -> bool:
-    from ltlsafe.train.config import TrainConfig
+    from ltlsafe.config import TrainConfig
     from ltlsafe.train.run import tensorboard_logging
 
     try:

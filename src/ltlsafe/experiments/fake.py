@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 from ltlsafe.atomic import write_json, write_text
+from ltlsafe.config import TrainConfig
 from ltlsafe.experiments.grid import Cell
-from ltlsafe.train.config import TrainConfig
 
 
 def noop_cell(cell: Cell, run_dir: Path) -> dict[str, Any]:

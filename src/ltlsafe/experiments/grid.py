@@ -37,8 +37,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ltlsafe.config import set_dotted
 from ltlsafe.errors import ConfigError
-from ltlsafe.train.config import set_dotted
 
 TOP_LEVEL_KEYS = (
     "experiment",

@@ -531,8 +531,8 @@ def _policy(best: dict[str, Any], config: dict[str, Any], env: Any) -> tuple[Any
     model_path = Path(str(chosen.get("model", "")))
     if chosen and model_path.is_file() and not config.get("product_obs"):
         try:
-            from ltlsafe.train.evaluate import ModelActor
-            from ltlsafe.train.model_io import load_model
+            from ltlsafe.rollout.actors import ModelActor
+            from ltlsafe.rollout.model_io import load_model
 
             actor = ModelActor(load_model(model_path, env=env), deterministic=True)
             return actor, f"the selected model {chosen['run_id']}"

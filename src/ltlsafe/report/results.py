@@ -117,10 +117,10 @@ def _dict(value: Any) -> dict[str, Any]:
 
 def _config_defaults(base: Any, overrides: dict[str, Any]) -> dict[str, Any]:
     """The :data:`CONFIG_ORDER` values a cell did not override: from the sweep's base
-    config, else :class:`~ltlsafe.train.config.TrainConfig`'s defaults (what the real cell
+    config, else :class:`~ltlsafe.config.TrainConfig`'s defaults (what the real cell
     trains with). Without them one block's runs would get ``NaN`` where another's have a
     number, and a NaN config matches no config."""
-    from ltlsafe.train.config import TrainConfig
+    from ltlsafe.config import TrainConfig
 
     defaults = TrainConfig().to_dict()
     base = _dict(base)

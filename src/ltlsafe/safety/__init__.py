@@ -10,7 +10,7 @@
   ``gymnasium.Wrapper`` for any single environment and a labelling function.
 
 :mod:`~ltlsafe.safety.layer` is all of it for N copies (:class:`ConstraintLayer`); the
-single-environment wrapper and the SB3 adapter (:mod:`ltlsafe.train.vec_env`) both use it.
+single-environment wrapper and the SB3 adapter (:mod:`ltlsafe.rollout.vec_env`) both use it.
 """
 
 from ltlsafe.safety.constraint import MODES, CostMonitor

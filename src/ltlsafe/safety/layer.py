@@ -2,7 +2,7 @@
 
 :class:`ConstraintLayer` is what sits between a policy and an environment under an LTL
 spec, whatever drives them: the Stable-Baselines3 ``VecEnv`` adapter
-(:mod:`ltlsafe.train.vec_env`) uses it with the batched cores, and the single-environment
+(:mod:`ltlsafe.rollout.vec_env`) uses it with the batched cores, and the single-environment
 ``gymnasium.Wrapper`` (:class:`~ltlsafe.safety.wrappers.LTLConstraint`) is the same layer
 with ``N = 1``. Its three operations, in the order of one step:
 

@@ -15,8 +15,9 @@ from typing import Any
 
 # Bound eagerly (cheap: numpy + yaml): the submodule ``ltlsafe.train.evaluate`` would otherwise
 # shadow the function of the same name once imported.
-from ltlsafe.train.config import TrainConfig
-from ltlsafe.train.evaluate import evaluate, load_config
+from ltlsafe.config import TrainConfig
+from ltlsafe.config import load_run_config as load_config
+from ltlsafe.train.evaluate import evaluate
 
 # torch/SB3 only when used.
 _LAZY = {

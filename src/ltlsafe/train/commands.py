@@ -12,7 +12,7 @@ from typing import Any
 
 def register(subparsers: Any) -> None:
     """Add the ``train`` and ``evaluate`` sub-commands."""
-    from ltlsafe.train.config import describe_fields
+    from ltlsafe.config import describe_fields
 
     train = subparsers.add_parser(
         "train",
@@ -110,7 +110,7 @@ def register(subparsers: Any) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from ltlsafe.train.config import TrainConfig, apply_overrides
+    from ltlsafe.config import TrainConfig, apply_overrides
 
     if args.config:
         config = TrainConfig.load(args.config, args.overrides)
@@ -151,7 +151,7 @@ def _evaluate(args: argparse.Namespace) -> int:
                 "--config: only with --policy random or a reference policy (a trained run has "
                 "its own config)"
             )
-        from ltlsafe.train.config import TrainConfig
+        from ltlsafe.config import TrainConfig
 
         write_baseline_config(TrainConfig.load(args.config, args.overrides), args.run)
     summary = evaluate(

@@ -23,48 +23,24 @@ mode and seed give a byte-identical ``summary.json``.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ltlsafe import __version__, atomic
+from ltlsafe.config import TrainConfig, load_run_config
 from ltlsafe.errors import ConfigError
 from ltlsafe.logic.monitor import Verdict
 from ltlsafe.rundir import MODEL, RunDir
 from ltlsafe.stats import describe_mean, describe_rate
-from ltlsafe.train.config import TrainConfig
 
 if TYPE_CHECKING:
-    import pandas as pd
+    pass
 
 #: Offset of the default evaluation seed from the training seed.
 EVAL_SEED_OFFSET = 1_000_000
-#: Guard against environments without a step limit.
-MAX_EVAL_STEPS = 100_000
-
-
-def load_config(run_dir: str | os.PathLike[str]) -> TrainConfig:
-    """The :class:`TrainConfig` saved in ``run_dir/config.json``."""
-    return TrainConfig.from_dict(RunDir(run_dir).read_config())
-
-
-class RandomPolicy:
-    """Uniformly random sub-actions, seeded: the floor every learner must beat.
-
-    Args:
-        nvec: Sub-action counts, e.g. ``[8, 8, 8]``.
-        seed: Seed of the generator.
-    """
-
-    def __init__(self, nvec: Iterable[int], seed: int | None = 0) -> None:
-        self.nvec = np.asarray(list(nvec), dtype=np.int64)
-        self.rng = np.random.default_rng(seed)
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """Actions ``(N, len(nvec))`` for ``N = len(obs)``."""
-        return self.rng.integers(0, self.nvec, size=(len(obs), len(self.nvec)))
 
 
 def evaluate(
@@ -89,21 +65,27 @@ def evaluate(
     Returns:
         The summary (also written to ``eval/summary.json``, or ``eval/<policy>/...``).
     """
+    from ltlsafe.rollout.actors import load_run_model, make_actor
+    from ltlsafe.rollout.episodes import rollout
+    from ltlsafe.rollout.venv import build_venv, seed_everything
     from ltlsafe.rundir.trajectories import write_trajectories
-    from ltlsafe.train.run import build_venv, seed_everything
 
     if episodes < 1:
         raise ConfigError(f"episodes: must be >= 1, got {episodes}")
     policy = "random" if random_policy else policy
     run = RunDir(run_dir, policy)
-    config = load_config(run_dir)
+    config = load_run_config(run_dir)
     seed = config.seed + EVAL_SEED_OFFSET if seed is None else int(seed)
     seed_everything(seed)
     venv = build_venv(config, num_envs=episodes, seed=seed)
     if venv.lagrangian is not None:
         # The recorded ``reward`` is what the agent was trained on at the end: r − λ_final·c.
         venv.lagrangian.value = _final_lambda(run, venv.lagrangian.value)
-    actor = _actor(run, config, venv, deterministic, seed)
+    model = None
+    if policy == MODEL:
+        hint = "; train it first or evaluate another policy (--policy random)"
+        model = load_run_model(run, env=venv, hint=hint)
+    actor = make_actor(config, venv, policy, seed=seed, deterministic=deterministic, model=model)
     sums = dict(config.profile.summary_metrics)
     frame, per_episode = rollout(venv, actor, episodes, sums=sums.values())
     name = run.root.name if policy == MODEL else policy
@@ -132,167 +114,6 @@ def evaluate(
     }
     atomic.write_json(run.summary, summary)
     return summary
-
-
-def _actor(
-    run: RunDir, config: TrainConfig, venv: Any, deterministic: bool, seed: int
-) -> Callable[[np.ndarray], np.ndarray]:
-    """``obs -> actions`` of the policy ``run.policy`` names."""
-    if run.policy == "random":
-        return RandomPolicy(venv.nvec, seed)
-    if run.policy != MODEL:
-        reference: Callable[[np.ndarray], np.ndarray] = config.profile.make_policy(
-            run.policy, config.env_options
-        )
-        return reference
-    from ltlsafe.train.model_io import load_model
-
-    if not run.model.is_file():
-        raise ConfigError(
-            f"run: {str(run.root)!r} has no model.zip; train it first or evaluate another "
-            "policy (--policy random)"
-        )
-    model = load_model(run.model, env=venv)  # one-line errors for a damaged or foreign file
-    if config.mode == "shield" and config.shield_tiebreak == "policy":
-        venv.set_policy(model.policy)
-
-    return ModelActor(model, deterministic)
-
-
-class ModelActor:
-    """A trained model's ``obs -> actions`` (SB3 ``predict``), one row per copy.
-
-    Each row's action depends on that row's observation only, so :func:`rollout` asks for
-    the copies still running and no more: a batch of fresh episodes whose longest one runs
-    to the horizon then costs one forward pass over the stragglers per step, not over all.
-
-    Args:
-        model: An SB3 model (``predict``).
-        deterministic: Greedy actions (else sampled).
-    """
-
-    rows_independent = True
-
-    def __init__(self, model: Any, deterministic: bool) -> None:
-        self.model = model
-        self.deterministic = bool(deterministic)
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        actions, _ = self.model.predict(obs, deterministic=self.deterministic)
-        return np.asarray(actions)
-
-
-def rollout(
-    venv: Any,
-    actor: Callable[[np.ndarray], np.ndarray],
-    episodes: int,
-    *,
-    sums: Iterable[str] = (),
-) -> tuple[pd.DataFrame, dict[str, np.ndarray]]:
-    """Run one episode per copy of ``venv``; returns the step rows and per-episode arrays.
-
-    Args:
-        venv: A :class:`~ltlsafe.train.vec_env.ConstrainedVecEnv` with one copy per episode.
-        actor: ``obs (N, d) -> actions (N, m)`` (the observations the learner sees).
-        episodes: The number of copies.
-        sums: Trajectory columns (``label:<name>`` or an extra) whose per-episode sum is
-            returned too (the profile's summary metrics).
-
-    Returns:
-        The rows (the trajectory schema, episode-major) and per-episode arrays: ``reward``,
-        ``env_reward``, ``length``, ``cost``, ``interventions``, ``failures``,
-        ``completed``, ``violated``, ``final_verdict`` (the monitor's end verdict, a
-        :class:`~ltlsafe.logic.verdict.Verdict` value) and each of ``sums``.
-    """
-    import pandas as pd
-
-    n = venv.num_envs
-    obs = venv.reset()
-    active = np.ones(n, dtype=bool)
-    t = np.zeros(n, dtype=np.int64)
-    chunks: list[dict[str, np.ndarray]] = []
-    per_episode = {name: np.zeros(n) for name in (*_TOTALS.values(), "completed", "violated")}
-    # The monitor's end-of-episode verdict (LTLf acceptance when the episode terminated,
-    # the online verdict when it was cut), PENDING until the episode ends.
-    per_episode["final_verdict"] = np.full(n, float(Verdict.PENDING))
-    summed = {column: np.zeros(n) for column in sums}
-    by_row = bool(getattr(actor, "rows_independent", False))
-    actions: np.ndarray | None = None
-    for _ in range(MAX_EVAL_STEPS):
-        if not active.any():
-            break
-        raw = venv.raw_obs.copy()
-        if actions is None or not by_row or active.all():
-            actions = np.asarray(actor(obs))
-        else:
-            # Finished copies repeat their last action; their steps are not recorded.
-            actions = actions.copy()
-            actions[active] = actor(obs[active])
-        obs, _, _, _ = venv.step(actions)
-        record = venv.record
-        idx = np.flatnonzero(active)
-        row = _step_rows(raw, record, idx, t)
-        chunks.append(row)
-        for column, total in summed.items():
-            if column in row:
-                total[idx] += row[column]
-        per_episode["violated"][idx] += row["verdict"] == Verdict.VIOLATED
-        ended = np.isin(record.episodes["index"], idx)
-        for field, name in _TOTALS.items():
-            per_episode[name][record.episodes["index"][ended]] = record.episodes[field][ended]
-        done = record.done & active
-        per_episode["completed"][done] = record.terminated[done]
-        if record.final_verdict is not None:
-            per_episode["final_verdict"][done] = np.asarray(record.final_verdict)[done]
-        t[idx] += 1
-        active &= ~done
-    columns = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
-    # Episode-major order, applied to the columns before the frame is built (a frame's
-    # ``iloc`` reorder copies every block again: ≈ 40 % of a 10,000-episode validation).
-    order = np.lexsort((columns["t"], columns["episode"]))
-    frame = pd.DataFrame({k: v[order] for k, v in columns.items()})
-    per_episode["violated"] = (per_episode["violated"] > 0).astype(np.float64)
-    per_episode.update(summed)
-    return frame, per_episode
-
-
-#: The layer's episode totals (``StepRecord.episodes``) → per-episode array names.
-_TOTALS = {
-    "return": "reward",
-    "env_return": "env_reward",
-    "length": "length",
-    "cost": "cost",
-    "interventions": "interventions",
-    "shield_failures": "failures",
-}
-
-
-def _step_rows(
-    raw: np.ndarray, record: Any, idx: np.ndarray, t: np.ndarray
-) -> dict[str, np.ndarray]:
-    """The trajectory rows of one step for the copies ``idx`` (schema column order)."""
-    row: dict[str, np.ndarray] = {"episode": idx.astype(np.int32), "t": t[idx].astype(np.int32)}
-    for j in range(raw.shape[1]):
-        row[f"obs_{j}"] = raw[idx, j]
-    executed = np.asarray(record.actions).reshape(raw.shape[0], -1)
-    for j in range(executed.shape[1]):
-        row[f"action_{j}"] = executed[idx, j].astype(np.int16)
-    row["reward"] = np.asarray(record.reward, np.float64)[idx]
-    row["env_reward"] = np.asarray(record.env_reward, np.float64)[idx]
-    row["cost"] = np.asarray(record.cost, np.float32)[idx]
-    row["verdict"] = np.asarray(record.verdict, np.int8)[idx]
-    state = np.asarray(record.monitor_state)
-    for j in range(state.shape[1]):
-        row[f"monitor_{j}"] = state[idx, j].astype(np.int32)
-    row["terminated"] = record.terminated[idx]
-    row["truncated"] = record.truncated[idx]
-    row["intervened"] = np.asarray(record.intervened, bool)[idx]
-    for name, values in record.labels.items():
-        arr = np.asarray(values)
-        row[f"label:{name}"] = arr[idx] if arr.dtype == bool else arr[idx].astype(np.float64)
-    for name, values in record.extras.items():
-        row[name] = np.asarray(values, np.float64)[idx]
-    return row
 
 
 def summarize(

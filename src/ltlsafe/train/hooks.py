@@ -1,17 +1,13 @@
-"""Every place the toolkit reaches into Stable-Baselines3, in one module, through public API.
+"""Where training reaches into Stable-Baselines3, through public API (acting:
+:mod:`ltlsafe.rollout.sb3_hooks`).
 
-* :func:`action_probabilities` — the policy's per-sub-action probabilities at some
-  observations, from ``policy.get_distribution`` (the shield breaks ties by them), or from
-  the distribution the policy kept of its last forward pass on the same observations (a
-  policy may offer ``last_distribution``, as ServingPolicy does);
 * :class:`ConstraintCallback` — a ``BaseCallback`` that, once per rollout, updates λ (mode
   ``lagrangian``) *before* the PPO update that uses it, re-shapes that rollout's rewards with
   the new λ and recomputes its advantages with the buffer's own
   ``compute_returns_and_advantage``, and writes one row of ``progress.csv``.
 
-The SB3 behaviour each hook relies on is pinned by a test (``tests/train/test_hooks.py``): the
-distribution's probabilities are those ``predict`` samples from, and the advantages after
-re-shaping equal a fresh GAE computation on the re-shaped rewards.
+The SB3 behaviour it relies on is pinned by a test (``tests/train/test_hooks.py``): the
+advantages after re-shaping equal a fresh GAE computation on the re-shaped rewards.
 """
 
 from __future__ import annotations
@@ -28,40 +24,11 @@ from ltlsafe import atomic
 from ltlsafe.rundir import progress_csv
 
 
-def action_probabilities(policy: Any, obs: np.ndarray) -> list[np.ndarray] | None:
-    """Per-sub-action probabilities ``(n, nvec[j])`` of an SB3 policy at ``obs`` ``(n, d)``.
-
-    Returns ``None`` when the policy's distribution is not a (multi-)categorical one.
-    """
-    import torch
-
-    cached = getattr(policy, "last_distribution", None)  # a policy that keeps its last pass
-    if cached is not None and cached[0].shape == obs.shape and np.array_equal(cached[0], obs):
-        dist = cached[1]
-    else:
-        with torch.no_grad():
-            obs_t = policy.obs_to_tensor(obs)[0]
-            dist = policy.get_distribution(obs_t)
-    joint = getattr(dist, "joint", None)  # one Categorical over (n, sub-actions, k)
-    if joint is not None and getattr(joint, "probs", None) is not None and joint.probs.ndim == 3:
-        probs = list(np.moveaxis(joint.probs.detach().cpu().numpy(), 1, 0))
-    else:
-        parts = getattr(dist, "distribution", None)
-        if not isinstance(parts, (list, tuple)):
-            parts = [parts] if parts is not None and hasattr(parts, "probs") else None
-        if not parts:
-            return None
-        probs = [p.probs.detach().cpu().numpy() for p in parts]
-    if probs[0].shape[0] != obs.shape[0]:
-        return None
-    return probs
-
-
 class ConstraintCallback(BaseCallback):
     """λ updates before each PPO update, and ``progress.csv`` rows, once per rollout.
 
     Args:
-        venv: The training env (:class:`~ltlsafe.train.vec_env.ConstrainedVecEnv`).
+        venv: The training env (:class:`~ltlsafe.rollout.vec_env.ConstrainedVecEnv`).
         progress_path: Where ``progress.csv`` goes (rewritten atomically each rollout).
     """
 

@@ -1,4 +1,4 @@
-"""Train one :class:`~ltlsafe.train.config.TrainConfig` into a run directory.
+"""Train one :class:`~ltlsafe.config.TrainConfig` into a run directory.
 
 ``train(config, run_dir)`` validates the config (environment options, spec atoms) before any
 training, seeds torch / numpy / the environment copies, builds the batched core, the
@@ -35,9 +35,11 @@ from pathlib import Path
 from typing import Any
 
 from ltlsafe import __version__, atomic
+from ltlsafe.config import TrainConfig
 from ltlsafe.errors import ConfigError
+from ltlsafe.rollout.actors import attach_policy
+from ltlsafe.rollout.venv import build_venv, seed_everything
 from ltlsafe.rundir import RunDir, progress_csv
-from ltlsafe.train.config import TrainConfig, make_core
 
 #: Packages whose versions are recorded in ``run.json``.
 RECORDED_PACKAGES = (
@@ -107,27 +109,6 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def seed_everything(seed: int) -> None:
-    """Seed Python, numpy and torch, one torch thread, deterministic torch ops.
-
-    numpy's global generator takes seeds below 2**32 only, so a larger seed (an evaluation
-    seed offset from a training seed near the top) seeds it modulo 2**32; seeds below keep
-    their value.
-
-    Raises:
-        ConfigError: A negative seed.
-    """
-    import torch
-    from stable_baselines3.common.utils import set_random_seed
-
-    if int(seed) < 0:
-        raise ConfigError(f"seed: must be >= 0, got {seed!r}")
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    torch.set_num_threads(1)  # 2 threads on a busy 2-core box is 10-50x slower (docs/design.md)
-    torch.use_deterministic_algorithms(True, warn_only=True)
-    set_random_seed(int(seed) % 2**32)
-
-
 @contextlib.contextmanager
 def unchecked_distributions() -> Iterator[None]:
     """``torch.distributions`` without argument validation, restored on exit.
@@ -144,48 +125,6 @@ def unchecked_distributions() -> Iterator[None]:
         yield
     finally:
         torch.distributions.Distribution.set_default_validate_args(before)
-
-
-def build_layer(config: TrainConfig, core: Any) -> Any:
-    """The :class:`~ltlsafe.safety.layer.ConstraintLayer` of ``config`` for ``core``'s copies."""
-    from ltlsafe.safety.constraint import compile_spec
-    from ltlsafe.safety.lagrangian import LagrangeMultiplier
-    from ltlsafe.safety.layer import ConstraintLayer
-    from ltlsafe.train.vec_env import sub_action_counts
-
-    lagrangian = None
-    if config.mode == "lagrangian":
-        lagrangian = LagrangeMultiplier(
-            config.lagrangian_init, config.lagrangian_lr, config.cost_limit
-        )
-    return ConstraintLayer(
-        compile_spec(config.resolved_spec),
-        int(core.num_envs),
-        mode=config.mode,
-        penalty_coef=config.resolved_penalty_coef,
-        lagrangian=lagrangian,
-        nvec=sub_action_counts(core.single_action_space),
-        predict_labels=getattr(core, "predict_labels", None),
-        product_obs=config.product_obs,
-        label_names=tuple(core.label_names),
-        spec=config.resolved_spec,
-    )
-
-
-def build_venv(config: TrainConfig, num_envs: int | None = None, seed: int | None = None) -> Any:
-    """The batched core of ``config`` behind the constraint layer, as an SB3 ``VecEnv``."""
-    from ltlsafe.train.shaping import PotentialShaping
-    from ltlsafe.train.vec_env import ConstrainedVecEnv
-
-    core = make_core(config, num_envs)
-    weight = config.resolved_shaping
-    shaping = PotentialShaping(core, weight, config.gamma) if weight > 0 else None
-    return ConstrainedVecEnv(
-        core,
-        build_layer(config, core),
-        seed=config.seed if seed is None else seed,
-        shaping=shaping,
-    )
 
 
 def policy_spec(config: TrainConfig) -> tuple[Any, dict[str, Any]]:
@@ -359,8 +298,7 @@ def _train_into(
     venv = build_venv(config)
     tb = str(out / "tb") if config.tensorboard and _tensorboard_available() else None
     model = make_ppo(config, venv, tensorboard_log=tb)
-    if config.mode == "shield" and config.shield_tiebreak == "policy":
-        venv.set_policy(model.policy)
+    attach_policy(config, venv, model)
     callback = ConstraintCallback(venv, run.progress)
     start = time.perf_counter()
     saver = _checkpoint_saver(checkpoints, venv, callback, start)

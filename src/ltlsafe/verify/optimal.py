@@ -224,7 +224,7 @@ def compute_optimal(config: Any, *, backend: str = "builtin") -> OptimalReport:
     """Both reference policies of a training config (``env``, ``env_options``, ``spec``, ``gamma``).
 
     Args:
-        config: a :class:`~ltlsafe.train.config.TrainConfig`.
+        config: a :class:`~ltlsafe.config.TrainConfig`.
         backend: the model checker of the exact evaluation.
 
     Raises:
@@ -295,13 +295,13 @@ def load_config(path: str | Path, overrides: Iterable[str] = (), spec: str | Non
     Raises:
         ConfigError: unreadable file, not a mapping, or a bad key/value (named).
     """
-    from ltlsafe.train.config import read_config_file
+    from ltlsafe.config import read_config_file
 
     return _config_from(read_config_file(path), overrides, spec, where=str(path))
 
 
 def _config_from(data: Any, overrides: Iterable[str], spec: str | None, where: str) -> Any:
-    from ltlsafe.train.config import TrainConfig, apply_overrides
+    from ltlsafe.config import TrainConfig, apply_overrides
 
     if not isinstance(data, Mapping):
         raise ConfigError(f"config: {where} must hold a mapping of keys to values")

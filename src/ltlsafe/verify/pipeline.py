@@ -19,14 +19,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ltlsafe.envs.profile import EnvProfile, find_profile, profile_names
+from ltlsafe.envs.profile import find_profile, profile_names
 from ltlsafe.errors import ConfigError, LtlsafeError
+from ltlsafe.rollout.facts import RunFacts
 from ltlsafe.rundir import RunDir
 from ltlsafe.verify.check.backends import BACKEND_CHOICES
 from ltlsafe.verify.check.backends.prism import PM_STATE_LIMIT, write_dtmc_files
@@ -48,21 +48,6 @@ __all__ = [
 
 #: Largest trajectory DTMC given interval bounds (robust value iteration per property).
 INTERVAL_STATE_LIMIT = 500_000
-
-
-@dataclass(frozen=True)
-class _RunFacts:
-    """What verification reads from a run directory."""
-
-    run: RunDir
-    config: dict[str, Any]
-    trajectories: Any  # pandas.DataFrame
-    metadata: dict[str, Any]
-    env: str
-    profile: EnvProfile | None
-    spec: str | None
-    horizon: int
-    atoms: tuple[str, ...] = ()  # the spec's Boolean atoms, for a profile without properties
 
 
 def verify_run(
@@ -166,12 +151,12 @@ def solver_settings(backends: Sequence[str]) -> dict[str, dict[str, Any]]:
     return {name: dict(getattr(load_backend(name), "SETTINGS", {})) for name in backends}
 
 
-def _safety_labels(facts: _RunFacts) -> tuple[str, ...]:
+def _safety_labels(facts: RunFacts) -> tuple[str, ...]:
     """The labels every chain of the run has (all false when never recorded)."""
     return tuple((facts.profile.safety_labels if facts.profile else ()) or facts.atoms)
 
 
-def _monte_carlo(facts: _RunFacts, checked: Mapping[str, str], confidence: float) -> dict[str, Any]:
+def _monte_carlo(facts: RunFacts, checked: Mapping[str, str], confidence: float) -> dict[str, Any]:
     """Each checked property's Monte Carlo estimate: its text on every recorded episode."""
     from ltlsafe.verify.properties.trace_check import observed_estimates
 
@@ -197,13 +182,13 @@ def _remove_stale_files(dtmc_dir: Path, written: Sequence[Mapping[str, Any] | No
             path.unlink()
 
 
-def _named(facts: _RunFacts, abstraction: str) -> str | None:
+def _named(facts: RunFacts, abstraction: str) -> str | None:
     """The form of an abstraction named in the environment's profile, or ``None``."""
     named = facts.profile.abstractions if facts.profile else {}
     return named.get(abstraction) if isinstance(abstraction, str) else None
 
 
-def _abstraction_form(facts: _RunFacts, abstraction: Any) -> Any:
+def _abstraction_form(facts: RunFacts, abstraction: Any) -> Any:
     """The abstraction to build: a profile's name resolved to its form, else as given.
 
     Raises:
@@ -222,7 +207,7 @@ def _abstraction_form(facts: _RunFacts, abstraction: Any) -> Any:
     return form
 
 
-def _atoms(facts: _RunFacts) -> tuple[str, ...] | None:
+def _atoms(facts: RunFacts) -> tuple[str, ...] | None:
     """The spec's atoms (for the ``labels`` abstraction), or ``None`` when it does not compile."""
     if not facts.spec:
         return None
@@ -235,21 +220,21 @@ def _atoms(facts: _RunFacts) -> tuple[str, ...] | None:
 
 
 def _validation(
-    facts: _RunFacts, checked: Mapping[str, str], episodes: int, seed: int | None, backend: str
+    facts: RunFacts, checked: Mapping[str, str], episodes: int, seed: int | None, backend: str
 ) -> dict[str, Any]:
     from ltlsafe.verify.sampling.validation import validate_run
 
     return validate_run(facts, checked, episodes, seed, backend=backend, atoms=_atoms(facts))
 
 
-def _smc(facts: _RunFacts, checked: Mapping[str, str], options: SmcOptions) -> dict[str, Any]:
+def _smc(facts: RunFacts, checked: Mapping[str, str], options: SmcOptions) -> dict[str, Any]:
     from ltlsafe.verify.sampling.smc import smc_for_run
 
     return smc_for_run(facts, checked, options)
 
 
 # ---------------------------------------------------------------------- the run's facts
-def _read_run(run: RunDir) -> _RunFacts:
+def _read_run(run: RunDir) -> RunFacts:
     from ltlsafe.rundir.trajectories import read_trajectories
 
     config = run.read_config()
@@ -261,7 +246,7 @@ def _read_run(run: RunDir) -> _RunFacts:
     fallback = int(options.get("max_steps", options.get("step_limit", 200)))
     horizon = profile.horizon(options) if profile is not None else fallback
     atoms = spec_label_atoms(profile, str(spec), df.dtypes)
-    return _RunFacts(run, config, df, metadata, env, profile, str(spec) or None, horizon, atoms)
+    return RunFacts(run, config, df, metadata, env, profile, str(spec) or None, horizon, atoms)
 
 
 def resolve_backends(requested: Sequence[str]) -> list[str]:
@@ -283,7 +268,7 @@ def resolve_backends(requested: Sequence[str]) -> list[str]:
     return list(dict.fromkeys(names))
 
 
-def _properties(facts: _RunFacts, extra: Sequence[str]) -> dict[str, str]:
+def _properties(facts: RunFacts, extra: Sequence[str]) -> dict[str, str]:
     """Name → text of the default properties plus ``extra``."""
     from ltlsafe.verify.properties.defaults import default_properties
     from ltlsafe.verify.properties.parser import parse_property
@@ -349,7 +334,7 @@ def _check_all(
 
 
 def _trajectory_chain(
-    facts: _RunFacts, abstraction: str, backends: Sequence[str], props: Mapping[str, str]
+    facts: RunFacts, abstraction: str, backends: Sequence[str], props: Mapping[str, str]
 ) -> tuple[Any, ChainReport, dict[str, str]]:
     """The trajectory DTMC, its report, and the properties that did not resolve on it."""
     from ltlsafe.verify.build.from_trajectories import build_dtmc_from_trajectories
@@ -422,7 +407,7 @@ def _interval_block(
 
 
 def _induced_chain(
-    facts: _RunFacts,
+    facts: RunFacts,
     deterministic: bool | None,
     checked: Mapping[str, str],
     backends: Sequence[str],
@@ -469,7 +454,7 @@ def _induced_chain(
     else:
         import torch
 
-        from ltlsafe.train.model_io import load_model
+        from ltlsafe.rollout.model_io import load_model
 
         torch.set_num_threads(1)
         sb3 = load_model(run.model)

@@ -29,7 +29,7 @@ Dense shaping is the learner's business, not the environment's: :meth:`ServingRo
 potential` gives Φ of the whole state (positions and the open set) — by default −Σ over the
 open requests of the gap between the nearest robot and the seat's service range
 (``max(d − service_range, 0)``); 0 once nothing is open — and training adds
-``shaping × (γ·Φ(s′) − Φ(s))`` with the learner's own γ (:mod:`ltlsafe.train.shaping`),
+``shaping × (γ·Φ(s′) − Φ(s))`` with the learner's own γ (:mod:`ltlsafe.rollout.shaping`),
 which is potential-based (Ng, Harada & Russell 1999) and so never changes which policy is
 best. Rewards reported for this environment are therefore always the task's.
 

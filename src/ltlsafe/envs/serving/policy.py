@@ -335,7 +335,7 @@ class ServingPolicy(ActorCriticPolicy):
 
         The shield breaks ties by the probabilities the rollout just sampled from; keeping
         them here (:attr:`last_distribution`) spares a second forward pass on every step
-        where some proposal is unsafe (``ltlsafe.train.hooks.action_probabilities``).
+        where some proposal is unsafe (``ltlsafe.rollout.sb3_hooks.action_probabilities``).
         """
         latent_pi, latent_vf = self.mlp_extractor(self.extract_features(obs))
         values = self.value_net(latent_vf)

@@ -1,8 +1,8 @@
 """Fresh episodes of a run's policy: what abstractions are validated on and SMC samples.
 
-The episodes come from the evaluation machinery itself — :func:`ltlsafe.train.run.build_venv`
+The episodes come from the evaluation machinery itself — :func:`ltlsafe.rollout.venv.build_venv`
 (the run's batched core behind its constraint layer: a shield stays on) and
-:func:`ltlsafe.train.evaluate.rollout` — with the policy the recorded evaluation used (the
+:func:`ltlsafe.rollout.episodes.rollout` — with the policy the recorded evaluation used (the
 run's model, greedy or sampled as the evaluation ran, a random policy, or one of the
 environment's reference policies). They run in batches of copies; fresh episode ``j`` gets
 the environment seed ``seed + j`` (the environment's randomness of an episode depends on its
@@ -17,11 +17,12 @@ recorded ``reward`` column uses the initial λ here; nothing the verifier measur
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Mapping
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ltlsafe.errors import ConfigError
+from ltlsafe.rollout.actors import Actor
 from ltlsafe.rundir import MODEL, RunDir
 
 if TYPE_CHECKING:
@@ -33,25 +34,6 @@ VALIDATION_SEED_OFFSET = 2_000_000
 SMC_SEED_OFFSET = 4_000_000
 #: Episodes run side by side (bounds the memory of one batch's rows).
 BATCH = 2000
-
-
-class RunFacts(Protocol):
-    """What the verifier read from a run (``ltlsafe.verify.pipeline``'s facts), read-only."""
-
-    @property
-    def run(self) -> RunDir: ...
-    @property
-    def config(self) -> dict[str, Any]: ...
-    @property
-    def trajectories(self) -> Any: ...  # pandas.DataFrame
-    @property
-    def metadata(self) -> dict[str, Any]: ...
-    @property
-    def profile(self) -> Any: ...  # EnvProfile | None
-    @property
-    def spec(self) -> str | None: ...
-    @property
-    def horizon(self) -> int: ...
 
 
 def default_seed(metadata: Mapping[str, Any], offset: int) -> int:
@@ -83,12 +65,13 @@ def fresh_batches(
     Raises:
         ConfigError: ``episodes`` < 1, or the run has no model for a model evaluation.
     """
-    from ltlsafe.train.evaluate import load_config, rollout
-    from ltlsafe.train.run import build_venv, seed_everything
+    from ltlsafe.config import load_run_config
+    from ltlsafe.rollout.episodes import rollout
+    from ltlsafe.rollout.venv import build_venv, seed_everything
 
     if int(episodes) < 1:
         raise ConfigError(f"fresh episodes: need at least 1, got {episodes}")
-    config = load_config(run.root)
+    config = load_run_config(run.root)
     make_actor = _actor_factory(run, config, metadata)
     for start in range(0, int(episodes), int(batch)):
         n = min(int(batch), int(episodes) - start)
@@ -99,32 +82,20 @@ def fresh_batches(
         yield frame
 
 
-Actor = Callable[[np.ndarray], np.ndarray]
-
-
 def _actor_factory(
     run: RunDir, config: Any, metadata: Mapping[str, Any]
 ) -> Callable[[Any, int], Actor]:
-    """``(venv, seed) -> actor`` for the policy that produced the recorded evaluation."""
-    from ltlsafe.train.evaluate import RandomPolicy
+    """``(venv, seed) -> actor`` for the policy that produced the recorded evaluation (the
+    model is loaded once, for every batch)."""
+    from ltlsafe.rollout.actors import load_run_model, make_actor
 
     policy = str(metadata.get("policy") or MODEL)
-    if policy == "random":
-        return lambda venv, seed: RandomPolicy(venv.nvec, seed)
-    if policy in config.profile.reference_policies:
-        return lambda venv, seed: config.profile.make_policy(policy, config.env_options)
-    if not run.model.is_file():
-        raise ConfigError(f"run: {str(run.root)!r} has no model.zip for fresh episodes")
-    from stable_baselines3 import PPO
-
-    from ltlsafe.train.evaluate import ModelActor
-
-    model = PPO.load(run.model, device="cpu")
+    if policy != "random" and policy not in config.profile.reference_policies:
+        policy = MODEL
+    model = load_run_model(run, hint=" for fresh episodes") if policy == MODEL else None
     deterministic = bool(metadata.get("deterministic", True))
 
     def make(venv: Any, seed: int) -> Actor:
-        if config.mode == "shield" and config.shield_tiebreak == "policy":
-            venv.set_policy(model.policy)  # as evaluate does: the shield ranks by π
-        return ModelActor(model, deterministic)
+        return make_actor(config, venv, policy, seed=seed, deterministic=deterministic, model=model)
 
     return make

@@ -38,13 +38,13 @@ from typing import Any
 import numpy as np
 
 from ltlsafe.errors import ConfigError
+from ltlsafe.rollout.facts import RunFacts
 from ltlsafe.rundir import RunDir
 from ltlsafe.verify.properties.parser import ProbQuery, RewardQuery, parse_property
 from ltlsafe.verify.properties.trace_check import episode_values, episodes_of
 from ltlsafe.verify.sampling.fresh import (
     BATCH,
     SMC_SEED_OFFSET,
-    RunFacts,
     default_seed,
     fresh_batches,
 )

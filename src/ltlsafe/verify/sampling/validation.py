@@ -36,6 +36,7 @@ import numpy as np
 import pandas as pd
 
 from ltlsafe.errors import LtlsafeError
+from ltlsafe.rollout.facts import RunFacts
 from ltlsafe.rundir import RunDir
 from ltlsafe.stats import Estimate
 from ltlsafe.verify.build.from_trajectories import (
@@ -45,7 +46,6 @@ from ltlsafe.verify.build.from_trajectories import (
 from ltlsafe.verify.properties.trace_check import episode_samples, estimate
 from ltlsafe.verify.sampling.fresh import (
     VALIDATION_SEED_OFFSET,
-    RunFacts,
     default_seed,
     fresh_batches,
 )

@@ -8,7 +8,7 @@ speaks SB3's VecEnv dialect: a 4-tuple ``(obs, rewards, dones, infos)``, autores
 the value on truncation), and ``infos[i]["episode"]`` at episode ends for SB3's episode
 statistics. The whole step is kept as one :class:`~ltlsafe.safety.layer.StepRecord`,
 :attr:`ConstrainedVecEnv.record`, for callbacks and evaluation; only the copies whose
-episode ended get a non-empty info dict. With a :class:`~ltlsafe.train.shaping.
+episode ended get a non-empty info dict. With a :class:`~ltlsafe.rollout.shaping.
 PotentialShaping`, the rewards handed to SB3 also carry the potential-based shaping term
 (the record keeps the environment's and the constraint's rewards without it).
 """
@@ -21,9 +21,9 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
+from ltlsafe.rollout.sb3_hooks import action_probabilities
+from ltlsafe.rollout.shaping import PotentialShaping
 from ltlsafe.safety.layer import ConstraintLayer, StepRecord
-from ltlsafe.train.hooks import action_probabilities
-from ltlsafe.train.shaping import PotentialShaping
 
 
 def sub_action_counts(space: spaces.Space[Any]) -> np.ndarray:

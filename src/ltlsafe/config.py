@@ -17,6 +17,7 @@ import difflib
 import inspect
 import json
 import math
+import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -366,6 +367,13 @@ class TrainConfig:
                 f"label; labels available: {', '.join(labels) or 'none'}"
             )
         return labels
+
+
+def load_run_config(run_dir: str | os.PathLike[str]) -> TrainConfig:
+    """The :class:`TrainConfig` saved in ``run_dir/config.json``."""
+    from ltlsafe.rundir import RunDir
+
+    return TrainConfig.from_dict(RunDir(run_dir).read_config())
 
 
 def make_core(config: TrainConfig, num_envs: int | None = None) -> Any:
