@@ -16,7 +16,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "ltlsafe"
 
 #: Lowest first. ``ltlsafe`` itself (``__version__``) sits at the bottom.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("ltlsafe", "errors"),
+    ("ltlsafe", "errors", "yamlfile"),
     ("atomic",),
     ("rundir",),
     ("stats",),

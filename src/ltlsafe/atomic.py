@@ -2,6 +2,11 @@
 
 A crash or Ctrl-C in the middle of a write leaves either the old file or no file, never a
 half-written one that a resumed sweep would trust.
+
+Inside a *guarded* folder (a run or sweep folder whose lock this process holds, see
+:func:`guarded`) a write also refuses a symbolic link on its way: a linked ``eval/`` or
+``dtmc/`` would send the run's files somewhere else, and a linked file name would be
+replaced. The guarded folder itself may be a link (it is the folder the user named).
 """
 
 from __future__ import annotations
@@ -12,11 +17,12 @@ import math
 import os
 import stat
 import tempfile
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from ltlsafe.errors import output_error
+from ltlsafe.errors import OutputError, output_error
 
 
 @contextlib.contextmanager
@@ -33,6 +39,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
             folder should be); the message names ``path``.
     """
     target = Path(path)
+    check_guarded(target)
     created = _missing_parents(target)
     try:
         try:
@@ -94,6 +101,80 @@ def _umask() -> int:
     current = os.umask(0o022)
     os.umask(current)
     return current
+
+
+# Guarded folders of this process (absolute path → how many holders), see :func:`guarded`.
+_GUARDED: dict[str, int] = {}
+_GUARDED_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def guarded(root: str | os.PathLike[str]) -> Iterator[None]:
+    """While open, every write of this module below ``root`` refuses symbolic links.
+
+    The folder locks (:mod:`ltlsafe.rundir.lock`) open one for the folder they lock, so
+    every writer inside a run folder (the model, the evaluation, the verification's
+    ``dtmc/``) gets the check without knowing the folder's layout. Nested uses of one
+    folder are counted.
+    """
+    key = os.path.abspath(root)
+    with _GUARDED_LOCK:
+        _GUARDED[key] = _GUARDED.get(key, 0) + 1
+    try:
+        yield
+    finally:
+        with _GUARDED_LOCK:
+            _GUARDED[key] -= 1
+            if not _GUARDED[key]:
+                del _GUARDED[key]
+
+
+def check_guarded(target: str | os.PathLike[str]) -> None:
+    """Refuse ``target`` when a guarded folder holds it and a link lies on the way.
+
+    Raises:
+        OutputError: A folder between the guarded folder and ``target``, or ``target``
+            itself, is a symbolic link (the message names it).
+    """
+    full = os.path.abspath(target)
+    with _GUARDED_LOCK:
+        roots = [root for root in _GUARDED if full.startswith(root.rstrip(os.sep) + os.sep)]
+    for root in roots:
+        check_real_path(target, root)
+
+
+def check_real_path(target: str | os.PathLike[str], root: str | os.PathLike[str]) -> None:
+    """Refuse ``target`` if a path component below ``root`` (``target`` included) is a link.
+
+    ``root`` itself may be a link; components that do not exist yet pass (they will be
+    created as real folders).
+
+    Raises:
+        OutputError: Naming the first linked component and ``root``.
+    """
+    base = Path(root)
+    try:
+        parts = Path(os.path.abspath(target)).relative_to(os.path.abspath(base)).parts
+    except ValueError:  # not inside ``root``: not this folder's business
+        return
+    current = base  # messages name the paths as the caller spelled them
+    for part in parts:
+        current = current / part
+        if current.is_symlink():
+            raise symlink_error(current, base)
+
+
+def symlink_error(path: str | os.PathLike[str], root: str | os.PathLike[str]) -> OutputError:
+    """The one-line refusal of a symbolic link ``path`` inside the folder ``root``."""
+    try:
+        where = f" (to {os.readlink(path)!r})"
+    except OSError:
+        where = ""
+    return OutputError(
+        f"cannot write into {str(path)!r}: it is a symbolic link{where}; ltlsafe writes "
+        f"only real files and folders inside {str(root)!r}: replace the link with a folder "
+        f"(or move it out)"
+    )
 
 
 def write_text(path: str | os.PathLike[str], text: str) -> None:

@@ -22,6 +22,7 @@ trained to, the folder holding the training). Chains apply to the real cell func
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from collections.abc import Mapping, Sequence
@@ -38,6 +39,7 @@ from ltlsafe.experiments.protocol import (
     begin_cell,
     execute_cell,
     finished_outcome,
+    hold_cells,
     write_failed,
     write_ok,
 )
@@ -206,7 +208,19 @@ def chain_timeout_message(timeout: float, cells: int) -> str:
 def _run_chain(
     todo: list[tuple[Cell, Path]], timeout: float | None, outcomes: dict[str, CellOutcome]
 ) -> None:
-    """The chain's members ``todo`` (smallest budget first) into ``outcomes``."""
+    """The chain's members ``todo`` (smallest budget first) into ``outcomes``, their run
+    locks held throughout."""
+    with contextlib.ExitStack() as hold:
+        refused = hold_cells(hold, todo)
+        if refused:
+            outcomes.update((outcome.run_id, outcome) for outcome in refused)
+            return
+        _run_held_chain(todo, timeout, outcomes)
+
+
+def _run_held_chain(
+    todo: list[tuple[Cell, Path]], timeout: float | None, outcomes: dict[str, CellOutcome]
+) -> None:
     for cell, path in todo:
         begin_cell(cell, path)
     extra = {

@@ -62,6 +62,12 @@ def register(subparsers: Any) -> None:
     report.add_argument(
         "--min-completion", type=float, default=None, help="selection: minimum completion rate"
     )
+    report.add_argument(
+        "--allow-mixed",
+        action="store_true",
+        help="report runs of different sweep files together (default: refused; they come "
+        "from sweeps run into one --out)",
+    )
     report.set_defaults(handler=_report)
 
 
@@ -164,7 +170,9 @@ def _report(args: argparse.Namespace) -> int:
         "threshold": args.threshold,
         "min_completion": args.min_completion,
     }
-    paths = build_report(args.sweep_dir, media=not args.no_media, select=select)
+    paths = build_report(
+        args.sweep_dir, media=not args.no_media, select=select, allow_mixed=args.allow_mixed
+    )
     for name, path in paths.items():
         print(f"{name}: {path}")
     return 0

@@ -185,11 +185,13 @@ def load_sweep(path: str | os.PathLike[str], *, quick: bool = False) -> SweepSpe
     """
     import yaml  # pyyaml is light, but keep CLI registration free of imports anyway
 
+    from ltlsafe.yamlfile import load_yaml
+
     file = Path(path)
     if not file.is_file():
         raise ConfigError(f"sweep config {str(file)!r} does not exist")
     try:
-        data = yaml.safe_load(file.read_text(encoding="utf-8"))
+        data = load_yaml(file.read_text(encoding="utf-8"), f"sweep config {str(file)!r}")
     except OSError as exc:
         raise ConfigError(f"sweep config {str(file)!r} cannot be read: {exc.strerror}") from None
     except UnicodeDecodeError:

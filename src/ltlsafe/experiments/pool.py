@@ -25,7 +25,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing.process import BaseProcess
@@ -60,10 +60,12 @@ def run_local(
     workers: int,
     progress: SweepProgress,
     timeout: float | None = None,
+    check: Callable[[], None] | None = None,
 ) -> dict[str, CellOutcome]:
     """Run the tasks ``todo`` (cells or chains) on local worker processes; the outcomes by
-    run id. ``timeout`` is per cell (a chain of k cells gets k times as long)."""
-    return _LocalRun(runs, cell_fn, workers, progress, timeout).run(todo)
+    run id. ``timeout`` is per cell (a chain of k cells gets k times as long); ``check``
+    is called every half second and stops the sweep (its workers killed) by raising."""
+    return _LocalRun(runs, cell_fn, workers, progress, timeout, check).run(todo)
 
 
 class _LocalRun:
@@ -76,7 +78,9 @@ class _LocalRun:
         workers: int,
         progress: SweepProgress,
         timeout: float | None,
+        check: Callable[[], None] | None = None,
     ) -> None:
+        self.check = check
         self.runs = runs
         self.cell_fn = cell_fn
         self.workers = workers
@@ -138,6 +142,8 @@ class _LocalRun:
                 if not in_flight:
                     break
                 done, _ = wait(in_flight, timeout=0.5, return_when=FIRST_COMPLETED)
+                if self.check is not None:
+                    self.check()
                 self.progress.poll()
                 self.progress.refresh()
                 self._enforce_deadlines(pool, in_flight.values(), started)

@@ -26,8 +26,9 @@ from pathlib import Path
 from typing import Any
 
 from ltlsafe.atomic import write_json, write_text
-from ltlsafe.errors import ConfigError
+from ltlsafe.errors import ConfigError, LtlsafeError, output_error
 from ltlsafe.experiments.grid import Cell
+from ltlsafe.rundir.lock import RUN_LOCK, FolderLock, run_lock
 
 CellFn = Callable[[Cell, Path], Mapping[str, Any]]
 
@@ -111,30 +112,65 @@ def execute_cell(
 ) -> CellOutcome:
     """Run one cell inside a worker (local pool or Ray) with the run-directory protocol.
 
-    Deletes a partial directory left by an earlier attempt, writes ``cell.json``, calls the
-    cell function, then writes ``result.json`` and ``DONE`` (or ``error.txt`` and a failed
+    Holds the folder's run lock throughout (a folder another process holds is not touched:
+    the cell fails, naming the holder), deletes a partial run left by an earlier attempt,
+    writes ``cell.json``, calls the cell function, then writes ``result.json`` and ``DONE`` (or ``error.txt`` and a failed
     ``result.json`` when the function raises an ``Exception`` or runs past ``timeout``
     seconds). ``KeyboardInterrupt`` and ``SystemExit`` propagate, leaving the directory
     incomplete, so a resume redoes the cell.
     """
     cell = Cell.from_dict(cell_data)
     path = Path(run_dir)
-    begin_cell(cell, path)
-    start = time.perf_counter()
+    with contextlib.ExitStack() as hold:
+        refused = hold_cells(hold, [(cell, path)])
+        if refused:
+            return refused[0]
+        begin_cell(cell, path)
+        start = time.perf_counter()
+        try:
+            with alarm(timeout):
+                fn = resolve_cell_fn(cell_fn)
+                metrics = dict(fn(cell, path))
+        except Exception as exc:
+            return write_failed(cell, path, time.perf_counter() - start, exc)
+        return write_ok(cell, path, time.perf_counter() - start, metrics)
+
+
+def cell_lock(path: Path) -> FolderLock:
+    """The run lock a cell's worker holds while it runs the cell.
+
+    Its folder lies inside the sweep: it may not be a link, and a sweep folder deleted
+    under the worker is not created again (its parent ``runs/`` must exist).
+    """
+    return run_lock(path, role="sweep cell", parents=False, allow_link=False)
+
+
+def hold_cells(stack: contextlib.ExitStack, cells: list[tuple[Cell, Path]]) -> list[CellOutcome]:
+    """Take the run locks of ``cells`` into ``stack``; on a refusal (another writer holds a
+    folder, a linked folder, the sweep folder gone) the failed outcomes of all of them,
+    whose folders are left untouched (they are not ours to write), else ``[]``."""
     try:
-        with alarm(timeout):
-            fn = resolve_cell_fn(cell_fn)
-            metrics = dict(fn(cell, path))
-    except Exception as exc:
-        return write_failed(cell, path, time.perf_counter() - start, exc)
-    return write_ok(cell, path, time.perf_counter() - start, metrics)
+        for _, path in cells:
+            stack.enter_context(cell_lock(path))
+    except LtlsafeError as exc:
+        stack.close()
+        message = f"{type(exc).__name__}: {exc}"
+        return [CellOutcome(cell.run_id, "failed", 0.0, message) for cell, _ in cells]
+    return []
 
 
 def begin_cell(cell: Cell, path: Path) -> None:
-    """Start a cell's folder afresh: ``cell.json`` first, then ``worker.pid``."""
-    if path.exists():
-        shutil.rmtree(path)  # a partial run from an interrupted attempt: never trust it
-    path.mkdir(parents=True)
+    """Start a cell's folder afresh (its lock held): ``cell.json`` first, then ``worker.pid``."""
+    # A partial run from an interrupted attempt: never trust it. The lock file stays: it is
+    # what keeps a second writer out while the folder is cleared.
+    for entry in list(path.iterdir()) if path.is_dir() else []:
+        if entry.name == RUN_LOCK:
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
+        else:
+            entry.unlink()
+    path.mkdir(exist_ok=True)
     write_json(path / "cell.json", cell.to_dict())
     # Which process runs the cell: when a worker dies, the driver charges the retry to the
     # cell whose worker died, not to the innocent cells the broken pool took down with it.
@@ -222,11 +258,21 @@ def alarm(timeout: float | None, message: str | None = None) -> Iterator[None]:
 
 
 def record_failure(cell: Cell, run_dir: Path, message: str) -> CellOutcome:
-    """Record a failure the worker could not write itself (it died or timed out)."""
-    run_dir.mkdir(parents=True, exist_ok=True)
+    """Record a failure the worker could not write itself (it died or timed out).
+
+    Nothing is written when the sweep's ``runs/`` folder is gone: it is not made again (the
+    sweep notices the loss and stops).
+    """
+    outcome = CellOutcome(cell.run_id, "failed", 0.0, message)
+    if not run_dir.parent.is_dir():
+        return outcome
+    try:
+        run_dir.mkdir(exist_ok=True)
+    except OSError as exc:
+        raise output_error(run_dir, exc) from None
     write_text(run_dir / "error.txt", message + "\n")
     write_json(run_dir / "result.json", result_record(cell, "failed", 0.0, {}, message))
-    return CellOutcome(cell.run_id, "failed", 0.0, message)
+    return outcome
 
 
 def result_record(

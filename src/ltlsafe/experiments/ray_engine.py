@@ -12,7 +12,7 @@ import collections
 import os
 import socket
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -83,8 +83,11 @@ def run_ray(
     address: str | None,
     progress: SweepProgress,
     timeout: float | None = None,
+    check: Callable[[], None] | None = None,
 ) -> dict[str, CellOutcome]:
-    """Run the tasks ``todo`` (cells or chains) as Ray tasks; the outcomes by run id."""
+    """Run the tasks ``todo`` (cells or chains) as Ray tasks; the outcomes by run id.
+    ``check`` is called every half second and stops the sweep (its tasks cancelled) by
+    raising."""
     try:
         import ray
     except ImportError as exc:  # pragma: no cover - ray is in the default extras
@@ -110,7 +113,7 @@ def run_ray(
             message = " ".join(str(exc).split())[:300]
             raise ConfigError(f"--address {target!r}: Ray cannot connect ({message})") from None
     try:
-        _run_tasks(ray, todo, runs, cell_fn, workers, progress, timeout, results)
+        _run_tasks(ray, todo, runs, cell_fn, workers, progress, timeout, results, check)
     finally:
         if started_here:
             ray.shutdown()
@@ -126,6 +129,7 @@ def _run_tasks(
     progress: SweepProgress,
     timeout: float | None,
     results: dict[str, CellOutcome],
+    check: Callable[[], None] | None = None,
 ) -> None:
     remote = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1)(_ray_execute)
     refs: dict[Any, Task] = {}
@@ -143,6 +147,8 @@ def _run_tasks(
                 started[ref] = time.monotonic()
                 progress.start_task(task, runs)
             ready, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
+            if check is not None:
+                check()
             progress.poll()
             progress.refresh()
             for ref, task in refs.items():  # the alarm inside the task did not stop it

@@ -26,12 +26,20 @@ cell is complete only when ``DONE``, ``cell.json`` and ``result.json`` can all b
 (:func:`~ltlsafe.experiments.protocol.cell_state`). A resume deletes an incomplete run
 directory and runs the cell again. Ctrl-C stops the workers and leaves only complete or
 incomplete (never corrupt) run directories; a driver killed outright takes its workers
-with it. A full disk stops the sweep with a one-line error; the finished cells stay.
+with it. A full disk stops the sweep with a one-line error; the finished cells stay. A sweep
+folder deleted (or replaced) while the sweep runs stops it with a one-line error: its
+workers do not create it again, and no success is reported over the lost cells.
+
+Each cell's worker holds the cell folder's ``run.lock`` while it runs the cell, as
+``train``, ``evaluate`` and ``verify`` do (:mod:`ltlsafe.rundir.lock`); the driver holds
+``sweep.lock``. Symbolic links to folders inside the sweep (``runs/<id>``, ``figures/``)
+are refused before anything is written.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import os
 import time
@@ -42,7 +50,7 @@ from ltlsafe.atomic import write_json
 from ltlsafe.errors import ConfigError, OutputError, output_error
 from ltlsafe.experiments.chain import CHAIN_CELL_FN, plan_tasks
 from ltlsafe.experiments.grid import Cell, SweepSpec
-from ltlsafe.experiments.lock import SweepLock
+from ltlsafe.experiments.lock import LOCK_NAME, SweepLock
 from ltlsafe.experiments.pool import MAX_ATTEMPTS, run_local
 from ltlsafe.experiments.progress import SweepProgress
 from ltlsafe.experiments.protocol import (
@@ -55,6 +63,7 @@ from ltlsafe.experiments.protocol import (
     resolve_cell_fn,
 )
 from ltlsafe.experiments.ray_engine import run_ray
+from ltlsafe.rundir.lock import FolderGone
 
 DEFAULT_CELL_FN = CHAIN_CELL_FN  # the real cell: train → evaluate → verify
 ENGINES = ("local", "ray")
@@ -122,7 +131,9 @@ def run_sweep(
             without ``resume``, a complete run made from a different cell config, another
             sweep running in ``out_dir``, or an unreachable Ray address.
         OutputError: The sweep directory cannot be written (a file in the way, a full or
-            read-only disk); finished cells are kept for a resume.
+            read-only disk, a linked folder such as ``runs/<id>``); finished cells are kept
+            for a resume. :class:`~ltlsafe.rundir.lock.FolderGone` when the folder was
+            deleted while the sweep ran.
     """
     if engine not in ENGINES:
         raise ConfigError(f"--engine {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
@@ -138,9 +149,10 @@ def run_sweep(
     except OSError as exc:
         raise output_error(runs, exc) from None
     started = time.perf_counter()
-    with SweepLock(out):
+    with SweepLock(out) as lock:
         try:
             outcomes = _run_locked(
+                lock,
                 spec,
                 out,
                 engine,
@@ -153,6 +165,8 @@ def run_sweep(
                 cell_timeout,
                 chain and spec.chain and cell_fn == DEFAULT_CELL_FN,
             )
+        except FolderGone:
+            raise  # no finished cells to keep: the folder is gone
         except OutputError as exc:
             raise OutputError(
                 f"{exc}; the finished cells are kept: free space (or fix the folder), then "
@@ -164,6 +178,7 @@ def run_sweep(
 
 
 def _run_locked(
+    lock: SweepLock,
     spec: SweepSpec,
     out: Path,
     engine: str,
@@ -178,6 +193,7 @@ def _run_locked(
 ) -> dict[str, CellOutcome]:
     """The sweep itself, with the directory's lock held."""
     runs = out / "runs"
+    check = functools.partial(check_intact, lock, out)
     todo: list[Cell] = []
     outcomes: dict[str, CellOutcome] = {}
     for cell in spec.cells:
@@ -217,9 +233,14 @@ def _run_locked(
     try:
         with progress:
             if engine == "local":
-                results = run_local(tasks, runs, cell_fn, n_workers, progress, cell_timeout)
+                results = run_local(tasks, runs, cell_fn, n_workers, progress, cell_timeout, check)
             else:
-                results = run_ray(tasks, runs, cell_fn, workers, address, progress, cell_timeout)
+                results = run_ray(
+                    tasks, runs, cell_fn, workers, address, progress, cell_timeout, check
+                )
+        check()  # a folder deleted after the last cell: no success to report either
+    except FolderGone:
+        raise  # nothing to write the table into
     except BaseException:
         if write_results:
             # The table of what finished, if the disk lets us; the first error is the news.
@@ -234,6 +255,26 @@ def _run_locked(
             write_references(spec.cells, out)
     outcomes.update(results)
     return outcomes
+
+
+def check_intact(lock: SweepLock, out: Path) -> None:
+    """Stop a sweep whose folder was deleted (or replaced) under it.
+
+    Its workers would otherwise write into a folder without the sweep's lock or
+    ``sweep.json`` and the sweep would report success over the cells that were lost.
+
+    Raises:
+        FolderGone: ``sweep.lock`` is no longer the file this sweep locked, or
+            ``sweep.json`` is gone.
+    """
+    missing = LOCK_NAME if not lock.intact() else None
+    if missing is None and not (out / "sweep.json").is_file():
+        missing = "sweep.json"
+    if missing is not None:
+        raise FolderGone(
+            f"sweep directory {str(out)!r} was removed or replaced while the sweep ran "
+            f"({missing} is gone); the sweep stopped and wrote no results: run it again"
+        )
 
 
 def _write_results(out: Path) -> None:

@@ -24,11 +24,12 @@ from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.report.claims import FULL_SEEDS, STATUSES, Claim, check_claims, claims_table
 from ltlsafe.report.figures import Figure, build_figures, safety_quantity
 from ltlsafe.report.generic import is_paper, mode_claims, outcome_table
-from ltlsafe.report.results import collect, damaged_files, write_results_csv
+from ltlsafe.report.results import collect, damaged_files, mixed_sweeps, write_results_csv
 from ltlsafe.report.select import SelectionRule, candidates, select_best
 from ltlsafe.report.tables import Table, build_tables, fmt, runs_table, tables_markdown
 from ltlsafe.report.verification import verification_tables
 from ltlsafe.rundir import read_json_object
+from ltlsafe.rundir.lock import sweep_lock
 
 _STYLE = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1180px;margin:2em auto;padding:0 1em;color:#222}
@@ -58,19 +59,28 @@ def build_report(
     *,
     media: bool = True,
     select: dict[str, Any] | None = None,
+    allow_mixed: bool = False,
 ) -> dict[str, Path]:
     """Write every report file of a sweep directory; returns them by name.
+
+    The report holds the directory's ``sweep.lock`` while it writes (a running sweep, or
+    another report, refuses it), and writes only real folders inside it (a linked
+    ``figures/`` is refused).
 
     Args:
         sweep_dir: The sweep directory (holds ``runs/`` and ``sweep.json``).
         media: Draw the environment picture and the episode GIF (needs the environments).
         select: Selection settings overriding the sweep file's ``select`` section (keys
             ``safety_metric``, ``threshold``, ``reward_metric``, ``min_completion``).
+        allow_mixed: Report runs that come from different sweep files together
+            (:func:`~ltlsafe.report.results.mixed_sweeps`) instead of refusing them.
 
     Raises:
         ConfigError: ``sweep_dir`` has no ``runs/`` folder, a run's ``cell.json`` or
-            ``result.json`` is damaged (named; a resume redoes the run), or a selection
-            setting is out of range.
+            ``result.json`` is damaged (named; a resume redoes the run), its runs come
+            from different sweep files (without ``allow_mixed``), a selection setting is
+            out of range, or a sweep is writing the directory.
+        OutputError: A file cannot be written, or a folder inside is a link.
     """
     root = Path(sweep_dir)
     if not (root / "runs").is_dir():
@@ -78,12 +88,27 @@ def build_report(
             f"{str(root)!r} is not a sweep directory (it has no runs/ folder); "
             f"give the --out of `ltlsafe sweep` or `ltlsafe reproduce`"
         )
+    with sweep_lock(root, role="report"):
+        return _build_report(root, media, select, allow_mixed)
+
+
+def _build_report(
+    root: Path, media: bool, select: dict[str, Any] | None, allow_mixed: bool
+) -> dict[str, Path]:
+    """:func:`build_report` with the sweep directory's lock held."""
     damaged = damaged_files(root)
     if damaged:
         more = f" (and {len(damaged) - 1} more)" if len(damaged) > 1 else ""
         raise ConfigError(
             f"{damaged[0]}{more}; run the sweep again with --resume to redo the run, then "
             f"build the report"
+        )
+    mixed = None if allow_mixed else mixed_sweeps(root)
+    if mixed:
+        raise ConfigError(
+            f"{str(root)!r} mixes the runs of different sweep files: {mixed}; give each "
+            f"sweep its own --out, or pass --allow-mixed to `ltlsafe report` to report them "
+            f"together"
         )
     results_path = write_results_csv(root)
     df = collect(root)

@@ -111,6 +111,49 @@ def damaged_files(sweep_dir: str | os.PathLike[str]) -> list[str]:
     return problems
 
 
+#: What every cell of one sweep file shares (``Cell.to_dict``): only the grid's own keys
+#: (``overrides``) differ between them.
+SWEEP_FIELDS = ("experiment", "base", "evaluate", "verify")
+
+
+def mixed_sweeps(sweep_dir: str | os.PathLike[str]) -> str | None:
+    """Why the runs of a sweep directory come from more than one sweep file (``None`` when
+    they all come from one).
+
+    A sweep folder is written by the sweep file last run into it, which ``sweep.json``
+    records (its cells); runs another file left behind are cells that ``sweep.json`` does
+    not list, or cells whose shared settings (:data:`SWEEP_FIELDS`, in each ``cell.json``)
+    differ from the others'.
+    """
+    root = Path(sweep_dir)
+    runs = root / "runs"
+    cells: dict[str, dict[str, Any]] = {}
+    for run_dir in sorted(p for p in runs.iterdir() if p.is_dir()) if runs.is_dir() else []:
+        cell = read_object(run_dir / "cell.json")
+        if cell is not None:
+            cells[run_dir.name] = cell
+    listed = (read_object(root / "sweep.json") or {}).get("cells")
+    if isinstance(listed, list):
+        strays = [name for name in cells if name not in {str(c) for c in listed}]
+        if strays:
+            more = ", …" if len(strays) > 3 else ""
+            return (
+                f"{len(strays)} of its {len(cells)} runs ({', '.join(strays[:3])}{more}) are "
+                f"not cells of its sweep.json (the sweep file last run into it)"
+            )
+    settings: dict[str, str] = {}
+    for name, cell in cells.items():
+        shared = {key: cell.get(key) for key in SWEEP_FIELDS}
+        settings.setdefault(json.dumps(shared, sort_keys=True, default=str), name)
+    if len(settings) > 1:
+        first, second = list(settings.values())[:2]
+        return (
+            f"its runs hold {len(settings)} different sweep settings (experiment, base, "
+            f"evaluate or verify in cell.json differ, e.g. between {first} and {second})"
+        )
+    return None
+
+
 def _dict(value: Any) -> dict[str, Any]:
     return value if isinstance(value, dict) else {}
 

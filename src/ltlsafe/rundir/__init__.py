@@ -12,11 +12,17 @@ evaluation, verification, sweeps and the report; every layer reaches its files t
     eval/summary.json            evaluation metrics with CIs        RunDir.summary
     dtmc/                        PRISM files of the checked chains  RunDir.dtmc_dir
     verify.json                  model-checking results             RunDir.verify
+    run.lock                     held by the process writing it     RunDir.lock()
 
 An evaluation of any other policy than the run's model (``ltlsafe evaluate RUN --policy
 heuristic``, a random baseline) never touches the model's files: it lives, with its own
 ``summary.json``, ``verify.json`` and ``dtmc/``, in ``eval/<policy>/`` —
 ``RunDir(path, policy="random")``.
+
+One process writes a run folder at a time: ``train``, ``evaluate``, ``verify`` and a sweep's
+cell worker hold ``run.lock`` (:mod:`ltlsafe.rundir.lock`), and a second writer is refused,
+naming the holder. Folders inside a run are real folders: a symbolic link to a folder
+(``eval/``, ``dtmc/``, ``tb/`` …) is refused before anything is written.
 
 Files are written through :mod:`ltlsafe.atomic`; JSON files keep non-finite floats as
 strings (``"inf"``), which :func:`read_json_object` turns back into floats. The trajectory
@@ -37,6 +43,7 @@ from typing import Any
 
 from ltlsafe.atomic import json_restore
 from ltlsafe.errors import ConfigError, output_error
+from ltlsafe.rundir.lock import RUN_LOCK, FolderLock, run_lock
 
 #: The files and folders that belong to one trained model: a new training run into a folder
 #: that holds any of them would mix two models' results, so it is refused unless forced,
@@ -167,15 +174,7 @@ class RunDir:
                 ``force`` is false (the message names ``--force``).
             OutputError: The folder cannot be created or cleared.
         """
-        if self.root.exists() and not self.root.is_dir():
-            raise ConfigError(f"run: {str(self.root)!r} is a file, not a run folder")
-        existing = self.model_files() if self.root.is_dir() else []
-        if existing and not force:
-            names = ", ".join(p.name + ("/" if p.is_dir() else "") for p in existing)
-            raise ConfigError(
-                f"run: {str(self.root)!r} already holds a run ({names}); pass --force to "
-                f"replace it, or choose another folder"
-            )
+        existing = self.check_new_run(force=force)
         created = not self.root.exists()
         try:
             for path in existing:
@@ -184,6 +183,33 @@ class RunDir:
         except OSError as exc:
             raise output_error(self.root, exc) from None
         return created
+
+    def check_new_run(self, *, force: bool = False) -> list[Path]:
+        """The earlier run's files that a new training run would remove (nothing is changed).
+
+        Raises:
+            ConfigError: The path is a file, or the folder holds an earlier run and
+                ``force`` is false (the message names ``--force``).
+        """
+        if os.path.lexists(self.root) and not self.root.is_dir():
+            raise ConfigError(f"run: {str(self.root)!r} is a file, not a run folder")
+        existing = self.model_files() if self.root.is_dir() else []
+        if existing and not force:
+            names = ", ".join(p.name + ("/" if p.is_dir() else "") for p in existing)
+            raise ConfigError(
+                f"run: {str(self.root)!r} already holds a run ({names}); pass --force to "
+                f"replace it, or choose another folder"
+            )
+        return existing
+
+    def lock(self, role: str, *, create: bool = True) -> FolderLock:
+        """The folder's lock (``run.lock``; :mod:`ltlsafe.rundir.lock`), for a ``with``.
+
+        Args:
+            role: What the holder does, named to a second writer that is refused.
+            create: Create the folder (and its parents) when missing.
+        """
+        return run_lock(self.root, role=role, create=create)
 
     def discard(self, *, created: bool) -> None:
         """Remove what an unfinished run wrote: the whole folder if it was ``created`` by
@@ -305,6 +331,7 @@ def progress_csv(rows: Sequence[Mapping[str, Any]]) -> str:
 __all__ = [
     "MODEL",
     "PROGRESS_COLUMNS",
+    "RUN_LOCK",
     "RunDir",
     "progress_csv",
     "read_json_object",

@@ -96,7 +96,8 @@ def register(subparsers: Any) -> None:
     ev.add_argument(
         "--config",
         metavar="FILE",
-        help="with a policy other than the model: create RUN from this config file first",
+        help="with a policy other than the model: create RUN from this config file first "
+        "(refused when RUN holds a trained model or another config)",
     )
     ev.add_argument(
         "--set",
@@ -141,10 +142,14 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
+    import contextlib
+
     from ltlsafe.errors import ConfigError
     from ltlsafe.rundir import RunDir
     from ltlsafe.train.evaluate import evaluate, write_baseline_config
 
+    config = None
+    hold: contextlib.AbstractContextManager[object] = contextlib.nullcontext()
     if args.config:
         if args.policy == "model":
             raise ConfigError(
@@ -153,14 +158,20 @@ def _evaluate(args: argparse.Namespace) -> int:
             )
         from ltlsafe.train.config import TrainConfig
 
-        write_baseline_config(TrainConfig.load(args.config, args.overrides), args.run)
-    summary = evaluate(
-        args.run,
-        episodes=args.episodes,
-        deterministic=args.deterministic,
-        seed=args.seed,
-        policy=args.policy,
-    )
+        config = TrainConfig.load(args.config, args.overrides)
+        config.check_environment()  # before the folder (and its lock) is made
+        # One hold over both steps: no other writer between the config and its evaluation.
+        hold = RunDir(args.run).lock("evaluate")
+    with hold:
+        if config is not None:
+            write_baseline_config(config, args.run)
+        summary = evaluate(
+            args.run,
+            episodes=args.episodes,
+            deterministic=args.deterministic,
+            seed=args.seed,
+            policy=args.policy,
+        )
     m = summary["metrics"]
     reward = m["episode_reward"]
     lines = [

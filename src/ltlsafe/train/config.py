@@ -28,6 +28,7 @@ from ltlsafe.envs.profile import EnvProfile, get_profile
 from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.safety.constraint import MODES
 from ltlsafe.safety.lagrangian import DEFAULT_COST_LIMIT, DEFAULT_INITIAL, DEFAULT_LR
+from ltlsafe.yamlfile import load_yaml
 
 #: The largest seed numpy's global generator (and so SB3's ``set_random_seed``) accepts.
 MAX_SEED = 2**32 - 1
@@ -379,7 +380,7 @@ def read_config_file(path: str | Path, what: str = "config") -> dict[str, Any]:
     """
     p = Path(path)
     try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8")) or {}
+        data = load_yaml(p.read_text(encoding="utf-8"), f"{what}: {p}") or {}
     except OSError as exc:
         raise ConfigError(f"{what}: cannot read {p}: {exc.strerror}") from exc
     except UnicodeDecodeError:
@@ -400,7 +401,7 @@ def apply_overrides(data: Mapping[str, Any], overrides: Iterable[str]) -> dict[s
         if not sep or not key:
             raise ConfigError(f"--set: expected key=value, got {item!r}")
         try:
-            value = yaml.safe_load(raw) if raw.strip() else ""
+            value = load_yaml(raw, f"--set {key}", field=key) if raw.strip() else ""
         except yaml.YAMLError as exc:
             raise ConfigError(f"--set {key}: cannot read value {raw!r}: {exc}") from exc
         set_dotted(out, key, value, where=f"--set {key}")

@@ -22,6 +22,7 @@ mode and seed give a byte-identical ``summary.json``.
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
@@ -33,6 +34,7 @@ from ltlsafe import __version__, atomic
 from ltlsafe.errors import ConfigError
 from ltlsafe.logic.monitor import Verdict
 from ltlsafe.rundir import MODEL, RunDir
+from ltlsafe.rundir.lock import holds_run_lock
 from ltlsafe.stats import describe_mean, describe_rate
 from ltlsafe.train.config import TrainConfig
 
@@ -67,6 +69,7 @@ class RandomPolicy:
         return self.rng.integers(0, self.nvec, size=(len(obs), len(self.nvec)))
 
 
+@holds_run_lock("evaluate")
 def evaluate(
     run_dir: str | os.PathLike[str],
     episodes: int = 100,
@@ -88,6 +91,11 @@ def evaluate(
 
     Returns:
         The summary (also written to ``eval/summary.json``, or ``eval/<policy>/...``).
+
+    Raises:
+        ConfigError: A bad argument, a folder without a run's files, or a folder another
+            process is writing (its ``run.lock``; the message names the holder's pid).
+        OutputError: A file cannot be written, or a folder inside the run is a link.
     """
     from ltlsafe.rundir.trajectories import write_trajectories
     from ltlsafe.train.run import build_venv, seed_everything
@@ -340,9 +348,35 @@ def _final_lambda(run: RunDir, default: float) -> float:
 
 
 def write_baseline_config(config: TrainConfig, run_dir: str | os.PathLike[str]) -> Path:
-    """Create a run directory holding only ``config.json`` (for random-policy baselines)."""
+    """Create a run directory holding only ``config.json`` (for baselines: ``random`` or a
+    reference policy, evaluated with ``policy=``).
+
+    A folder keeps the config its results were made with: one that holds a trained model
+    (``model.zip``) is refused, so is one whose ``config.json`` differs (its evaluations
+    were made with that one); a folder with this very config is left as it is.
+
+    Raises:
+        ConfigError: The config does not fit its environment, or the folder is refused
+            (see above; the message names the folder and what to do instead).
+    """
     out = Path(run_dir)
-    out.mkdir(parents=True, exist_ok=True)
     config.check_environment()
-    atomic.write_json(RunDir(out).config, config.to_dict())
+    run = RunDir(out)
+    wanted = json.loads(json.dumps(atomic.json_safe(config.to_dict())))
+    with run.lock("evaluate"):
+        if os.path.lexists(run.model):
+            raise ConfigError(
+                f"run: {str(out)!r} holds a trained model (model.zip), whose config.json "
+                f"stays as it was trained; evaluate it without --config, or give a new "
+                f"folder for the baseline"
+            )
+        if run.config.is_file():
+            if run.read_config() != wanted:
+                raise ConfigError(
+                    f"run: {str(out)!r} already holds another config.json (its evaluations "
+                    f"were made with it); give a new folder for this config, or evaluate "
+                    f"without --config"
+                )
+            return out
+        atomic.write_json(run.config, wanted)
     return out

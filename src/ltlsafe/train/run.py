@@ -318,7 +318,8 @@ def train(
 
     Raises:
         ConfigError: Before any training, for a bad field, environment option or spec, a
-            folder that holds a run (without ``force``) or a checkpoint refused by
+            folder that holds a run (without ``force``), a folder another process is
+            writing (its ``run.lock``, naming the holder's pid) or a checkpoint refused by
             :func:`check_checkpoints`.
         OutputError: A file of the run cannot be written (full or read-only disk); what
             the run (and its checkpoints) wrote so far is removed.
@@ -326,21 +327,35 @@ def train(
     config.validate()
     config.check_environment()
     check_checkpoints(config, run_dir, checkpoints)
-    run = RunDir(run_dir)
-    prepared = [(run, run.prepare(force=force))]
-    try:
-        for point in checkpoints:
-            point.config.validate()
-            other = RunDir(point.run_dir)
-            prepared.append((other, other.prepare(force=force)))
-        return _train_into(config, run, callbacks, checkpoints)
-    except BaseException:
-        # A run without its model (disk full, Ctrl-C, a crash) is not a run: leave nothing
-        # that a later evaluate or sweep could mistake for one. A checkpoint already written
-        # goes too: the caller asked for the whole run.
-        for folder, created in prepared:
-            folder.discard(created=created)
-        raise
+    for point in checkpoints:
+        point.config.validate()
+    folders = [RunDir(run_dir), *(RunDir(point.run_dir) for point in checkpoints)]
+    for folder in folders:  # refuse an earlier run before a lock file is made anywhere
+        folder.check_new_run(force=force)
+    with contextlib.ExitStack() as locks:
+        prepared: list[tuple[RunDir, bool]] = []
+        try:
+            for folder in folders:
+                # Whether the folder is new decides what a failure removes: the lock
+                # creates it, so look first. One writer per folder from here on.
+                created = not os.path.lexists(folder.root)
+                try:
+                    locks.enter_context(folder.lock("train"))
+                except BaseException:
+                    if created:  # not ours to clear beyond the empty folder we made
+                        with contextlib.suppress(OSError):
+                            folder.root.rmdir()
+                    raise
+                prepared.append((folder, created))
+                folder.prepare(force=force)
+            return _train_into(config, folders[0], callbacks, checkpoints)
+        except BaseException:
+            # A run without its model (disk full, Ctrl-C, a crash) is not a run: leave
+            # nothing that a later evaluate or sweep could mistake for one. A checkpoint
+            # already written goes too: the caller asked for the whole run.
+            for folder, created in prepared:
+                folder.discard(created=created)
+            raise
 
 
 def _train_into(

@@ -28,6 +28,7 @@ import numpy as np
 from ltlsafe.envs.profile import EnvProfile, find_profile, profile_names
 from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.rundir import RunDir
+from ltlsafe.rundir.lock import holds_run_lock
 from ltlsafe.verify.backends import BACKENDS
 from ltlsafe.verify.export import PM_STATE_LIMIT, write_dtmc_files
 from ltlsafe.verify.properties_default import spec_label_atoms
@@ -66,6 +67,7 @@ class _RunFacts:
     atoms: tuple[str, ...] = ()  # the spec's Boolean atoms, for a profile without properties
 
 
+@holds_run_lock("verify")  # one writer per run folder (not with write=False)
 def verify_run(
     run_dir: str | Path,
     *,
