@@ -81,8 +81,8 @@ def _check_size(root: yaml.Node, source: str) -> None:
             if sizes[key] > MAX_NODES and sizes[key] > MAX_EXPANSION * len(sizes):
                 raise ConfigError(
                     f"{source}: its YAML aliases (*name) expand to more than {MAX_NODES:,} "
-                    f"values from {len(sizes):,} written ones; write the values out, or "
-                    f"use fewer aliases"
+                    f"values, far more than the file writes (an alias bomb?); write the "
+                    f"values out, or use fewer aliases"
                 )
             continue
         if key in sizes:

@@ -140,8 +140,14 @@ def cell_lock(path: Path) -> FolderLock:
     """The run lock a cell's worker holds while it runs the cell.
 
     Its folder lies inside the sweep: it may not be a link, and a sweep folder deleted
-    under the worker is not created again (its parent ``runs/`` must exist).
+    under the worker is not created again: the cell's folder and its ``runs/`` are made
+    when missing, never the sweep folder above them.
     """
+    if not path.parent.is_dir():
+        try:
+            path.parent.mkdir()
+        except OSError as exc:
+            raise output_error(path.parent, exc) from None
     return run_lock(path, role="sweep cell", parents=False, allow_link=False)
 
 
