@@ -212,8 +212,14 @@ class FolderLock:
                     f"ltlsafe locks only a plain file of its own: remove it and try again"
                 )
             self._flock(fd)
-            os.ftruncate(fd, 0)
-            os.pwrite(fd, f"{os.getpid()} {self.role}\n".encode(), 0)
+            try:
+                os.ftruncate(fd, 0)
+                os.lseek(fd, 0, os.SEEK_SET)  # (os.pwrite does not exist everywhere)
+                os.write(fd, f"{os.getpid()} {self.role}\n".encode())
+            except OSError:
+                # A full disk: the flock holds without the note of who holds it (a refused
+                # writer then reads "pid unknown"); the writes that need room say so.
+                pass
         except BaseException:
             os.close(fd)
             raise
@@ -239,7 +245,8 @@ class FolderLock:
 def _holder(fd: int) -> tuple[str, str]:
     """``(pid, role)`` the holder wrote into the lock file (``unknown``/``process``)."""
     try:
-        text = os.pread(fd, 256, 0).decode("utf-8", "replace")
+        os.lseek(fd, 0, os.SEEK_SET)
+        text = os.read(fd, 256).decode("utf-8", "replace")
     except OSError:
         text = ""
     pid, _, role = text.strip().partition(" ")
