@@ -226,6 +226,17 @@ def test_every_atomic_write_inside_a_held_run_refuses_links(tmp_path: Path) -> N
     assert victim.read_text() == "mine"
 
 
+def test_a_held_folder_deleted_under_its_holder_is_not_made_again(tmp_path: Path) -> None:
+    import shutil
+
+    run = tmp_path / "runs" / "cell"
+    with run_lock(run, role="sweep cell"):
+        shutil.rmtree(tmp_path / "runs")
+        with pytest.raises(OutputError, match="was removed while ltlsafe was writing it"):
+            atomic.write_text(run / "eval" / "summary.json", "{}")
+    assert not (tmp_path / "runs").exists()
+
+
 def test_the_named_run_folder_itself_may_be_a_link(tmp_path: Path) -> None:
     real = tmp_path / "big-disk" / "run"
     real.mkdir(parents=True)

@@ -134,12 +134,20 @@ def check_guarded(target: str | os.PathLike[str]) -> None:
 
     Raises:
         OutputError: A folder between the guarded folder and ``target``, or ``target``
-            itself, is a symbolic link (the message names it).
+            itself, is a symbolic link (the message names it), or the guarded folder is
+            gone (it is not created again).
     """
     full = os.path.abspath(target)
     with _GUARDED_LOCK:
         roots = [root for root in _GUARDED if full.startswith(root.rstrip(os.sep) + os.sep)]
     for root in roots:
+        if not os.path.isdir(root):
+            # Deleted under its holder: making its folders again would leave a skeleton
+            # without the lock that the holder still believes it holds.
+            raise OutputError(
+                f"cannot write {str(target)!r}: its folder {root!r} was removed while "
+                f"ltlsafe was writing it"
+            )
         check_real_path(target, root)
 
 
@@ -172,8 +180,8 @@ def symlink_error(path: str | os.PathLike[str], root: str | os.PathLike[str]) ->
         where = ""
     return OutputError(
         f"cannot write into {str(path)!r}: it is a symbolic link{where}; ltlsafe writes "
-        f"only real files and folders inside {str(root)!r}: replace the link with a folder "
-        f"(or move it out)"
+        f"only real files and folders inside {str(root)!r}: remove the link, or put the "
+        f"real folder in its place"
     )
 
 

@@ -114,9 +114,9 @@ def execute_cell(
 
     Holds the folder's run lock throughout (a folder another process holds is not touched:
     the cell fails, naming the holder), deletes a partial run left by an earlier attempt,
-    writes ``cell.json``, calls the cell function, then writes ``result.json`` and ``DONE`` (or ``error.txt`` and a failed
-    ``result.json`` when the function raises an ``Exception`` or runs past ``timeout``
-    seconds). ``KeyboardInterrupt`` and ``SystemExit`` propagate, leaving the directory
+    writes ``cell.json``, calls the cell function, then writes ``result.json`` and ``DONE``
+    (or ``error.txt`` and a failed ``result.json`` when the function raises an
+    ``Exception`` or runs past ``timeout`` seconds). ``KeyboardInterrupt`` and ``SystemExit`` propagate, leaving the directory
     incomplete, so a resume redoes the cell.
     """
     cell = Cell.from_dict(cell_data)

@@ -242,6 +242,7 @@ def _run_locked(
     except FolderGone:
         raise  # nothing to write the table into
     except BaseException:
+        check()  # a worker's error may be the folder's loss (a write refused): say that
         if write_results:
             # The table of what finished, if the disk lets us; the first error is the news.
             with contextlib.suppress(Exception):
