@@ -16,7 +16,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "ltlsafe"
 
 #: Lowest first. ``ltlsafe`` itself (``__version__``) sits at the bottom.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("ltlsafe", "errors"),
+    ("ltlsafe", "errors", "yamlfile"),
     ("atomic",),
     ("rundir",),
     ("stats",),
@@ -138,9 +138,7 @@ def test_generic_packages_name_no_environment() -> None:
                 if words & ENVIRONMENT_WORDS:
                     found.append(f"{path.relative_to(PACKAGE)}:{node.lineno} {node.value!r}")
     # The one allowed: the default of TrainConfig.env, the product's first environment.
-    assert [f.split(":")[0] + f.split(" ", 1)[1] for f in found] == ["config.py'serving'"], (
-        found
-    )
+    assert [f.split(":")[0] + f.split(" ", 1)[1] for f in found] == ["config.py'serving'"], found
 
 
 @pytest.mark.parametrize("module", sorted(MODULES))

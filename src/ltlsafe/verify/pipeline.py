@@ -28,6 +28,7 @@ from ltlsafe.envs.profile import find_profile, profile_names
 from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.rollout.facts import RunFacts
 from ltlsafe.rundir import RunDir
+from ltlsafe.rundir.lock import holds_run_lock
 from ltlsafe.verify.check.backends import BACKEND_CHOICES
 from ltlsafe.verify.check.backends.prism import PM_STATE_LIMIT, write_dtmc_files
 from ltlsafe.verify.properties.defaults import spec_label_atoms
@@ -50,6 +51,7 @@ __all__ = [
 INTERVAL_STATE_LIMIT = 500_000
 
 
+@holds_run_lock("verify")  # one writer per run folder (not with write=False)
 def verify_run(
     run_dir: str | Path,
     *,
