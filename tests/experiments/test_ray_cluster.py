@@ -32,6 +32,8 @@ from ltlsafe.experiments.grid import load_sweep
 
 pytestmark = pytest.mark.slow
 
+FAKE = "ltlsafe.experiments.fake:fake_cell"
+
 #: 8 tiny Nuclear cells (2 modes × 4 seeds), a second or two each once a worker has imported torch;
 #: builtin verification only, so no optional backend is needed.
 GRID = {
@@ -78,6 +80,8 @@ class Cluster:
     head: Node
     worker: Node
     env: dict[str, str]
+    #: The folder whose ``ray/`` is the head's temp dir (as RAY_TMPDIR, Ray's default there).
+    tmpdir: Path
 
 
 def _stat(pid: int) -> tuple[str, int] | None:
@@ -151,8 +155,9 @@ def _start_node(ray: str, args: list[str], log: Path, env: dict[str, str]) -> No
     return node
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def cluster() -> Iterator[Cluster]:
+    """The cluster, shared by the tests here (those after the node kill use the head only)."""
     pytest.importorskip("ray")
     if not Path("/proc/self/stat").exists():
         pytest.skip("finding a node's processes needs /proc (Linux)")
@@ -185,7 +190,7 @@ def cluster() -> Iterator[Cluster]:
     try:
         head_args = ["--head", "--port", str(gcs), "--dashboard-port", str(dashboard)]
         head_args += ["--include-dashboard", "false", "--dashboard-agent-listen-port"]
-        head_args += [str(agent_head), "--temp-dir", str(root / "h"), *common]
+        head_args += [str(agent_head), "--temp-dir", str(root / "ray"), *common]
         # The GCS on the head declares a silent node dead after ~3 missed 1 s health checks
         # (Ray's default takes ~30 s): a task Ray meant for the dead node waits that long.
         checks = {"RAY_health_check_period_ms": "1000", "RAY_health_check_failure_threshold": "3"}
@@ -194,7 +199,7 @@ def cluster() -> Iterator[Cluster]:
         worker_args = ["--address", address, "--dashboard-agent-listen-port", str(agent_worker)]
         worker_args += ["--temp-dir", str(root / "w"), *common]
         nodes.append(_start_node(str(ray), worker_args, root / "worker.log", env))
-        yield Cluster(address, nodes[0], nodes[1], env)
+        yield Cluster(address, nodes[0], nodes[1], env, root)
     finally:
         for node in reversed(nodes):
             _kill_session(node)
@@ -269,3 +274,42 @@ def test_a_node_killed_mid_sweep_loses_no_cell(cluster: Cluster, tmp_path: Path)
     assert int((victim / "worker.pid").read_text()) != dead_worker
     for run_id, stamp in done_before.items():
         assert (out / "runs" / run_id / "DONE").stat().st_mtime_ns == stamp, run_id
+
+
+def _fake_sweep(
+    tmp_path: Path, env: dict[str, str], *extra: str
+) -> subprocess.CompletedProcess[str]:
+    """Two fake cells through the CLI, with ``extra`` arguments."""
+    config = tmp_path / "fake.yaml"
+    config.write_text(yaml.safe_dump({**GRID, "seeds": [0]}))
+    args = [sys.executable, "-m", "ltlsafe.cli", "sweep", str(config), "--out"]
+    args += [str(tmp_path / "fake"), "--cell", FAKE, "--no-display", "--engine", "ray", *extra]
+    return subprocess.run(args, capture_output=True, text=True, env=env, timeout=SWEEP_S)
+
+
+def test_a_refused_token_is_one_line(cluster: Cluster, tmp_path: Path) -> None:
+    wrong = tmp_path / "token"
+    wrong.write_text("not-the-cluster-token")
+    env = {**cluster.env, "RAY_AUTH_TOKEN_PATH": str(wrong)}
+    done = _fake_sweep(tmp_path, env, "--address", cluster.address)
+    assert done.returncode == 2
+    assert "Traceback" not in done.stderr
+    lines = [line for line in done.stderr.splitlines() if line.startswith("ltlsafe sweep:")]
+    assert lines == [
+        f"ltlsafe sweep: error: --address {cluster.address!r}: the cluster refused this "
+        "machine's Ray token (missing or different); copy the head node's `ray get-auth-token` "
+        "output to ~/.ray/auth_token here, or to a file that RAY_AUTH_TOKEN_PATH names"
+    ]
+
+
+def test_no_address_is_a_new_local_instance_beside_a_running_cluster(
+    cluster: Cluster, tmp_path: Path
+) -> None:
+    # Ray's own default (address None) would join the cluster that `ray start` recorded in
+    # its temp dir, and refuse --workers there.
+    assert (cluster.tmpdir / "ray" / "ray_current_cluster").is_file()
+    env = {**cluster.env, "RAY_TMPDIR": str(cluster.tmpdir)}
+    done = _fake_sweep(tmp_path, env, "--workers", "1")
+    assert done.returncode == 0, done.stderr
+    assert "Connecting to existing Ray cluster" not in done.stderr
+    assert set(pd.read_csv(tmp_path / "fake" / "results.csv")["status"]) == {"ok"}

@@ -2,7 +2,8 @@
 cluster or a local Ray instance.
 
 The address follows Ray's conventions (``--address``, else ``RAY_ADDRESS``, else a new
-local instance). ``ray.init`` retries an unreachable address for minutes, so the address
+local instance: not a cluster that ``ray start`` left running on this machine, which
+``--address auto`` joins). ``ray.init`` retries an unreachable address for minutes, so the address
 is tried first with a plain TCP connection and refused at once with a one-line error.
 """
 
@@ -94,27 +95,46 @@ def run_ray(
         return results
     started_here = not ray.is_initialized()
     if started_here:
-        target = address or os.environ.get("RAY_ADDRESS") or None
-        kwargs: dict[str, Any] = {
-            "include_dashboard": False,
-            "log_to_driver": False,
-            "runtime_env": {"env_vars": {"OMP_NUM_THREADS": "1"}},
-        }
-        if target is None:
-            kwargs["num_cpus"] = workers or os.cpu_count() or 1
-        else:
-            check_reachable(target)
-        try:
-            ray.init(address=target, **kwargs)
-        except (ConnectionError, RuntimeError, ValueError) as exc:
-            message = " ".join(str(exc).split())[:300]
-            raise ConfigError(f"--address {target!r}: Ray cannot connect ({message})") from None
+        _connect(ray, address or os.environ.get("RAY_ADDRESS") or None, workers)
     try:
         _run_tasks(ray, todo, runs, cell_fn, workers, progress, timeout, results)
     finally:
         if started_here:
             ray.shutdown()
     return results
+
+
+def _connect(ray: Any, target: str | None, workers: int | None) -> None:
+    """``ray.init`` on the cluster at ``target``, or on a new local instance (``None``).
+
+    Raises:
+        ConfigError: Ray cannot connect, or the cluster refuses this machine's token.
+    """
+    kwargs: dict[str, Any] = {
+        "include_dashboard": False,
+        "log_to_driver": False,
+        "runtime_env": {"env_vars": {"OMP_NUM_THREADS": "1"}},
+    }
+    if target is None:
+        # "local", not None: given None, Ray would join a cluster that `ray start` left
+        # running on this machine (and refuse num_cpus there).
+        target = "local"
+        kwargs["num_cpus"] = workers or os.cpu_count() or 1
+    else:
+        check_reachable(target)
+    # Token authentication (and its error) came with Ray 2.5x; older Rays raise nothing new.
+    refused = getattr(ray.exceptions, "AuthenticationError", ())
+    try:
+        ray.init(address=target, **kwargs)
+    except refused:
+        raise ConfigError(
+            f"--address {target!r}: the cluster refused this machine's Ray token (missing or "
+            f"different); copy the head node's `ray get-auth-token` output to "
+            f"~/.ray/auth_token here, or to a file that RAY_AUTH_TOKEN_PATH names"
+        ) from None
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        message = " ".join(str(exc).split())[:300]
+        raise ConfigError(f"--address {target!r}: Ray cannot connect ({message})") from None
 
 
 def _run_tasks(
