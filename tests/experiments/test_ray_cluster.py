@@ -169,7 +169,11 @@ def cluster() -> Iterator[Cluster]:
         ray = Path(found)
     # A short root: Ray's socket paths (SESSION/sockets/plasma_store) must stay < 108 chars.
     root = Path(tempfile.mkdtemp(prefix="ltlray"))
-    env = {k: v for k, v in os.environ.items() if k not in ("RAY_ADDRESS", "RAY_AUTH_TOKEN")}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("RAY_ADDRESS", "RAY_AUTH_TOKEN", "RAY_AUTH_MODE")
+    }
     env["OMP_NUM_THREADS"] = "1"
     # The token as the docs make it, in a home of its own; every node and the driver read
     # it from RAY_AUTH_TOKEN_PATH (which wins over ~/.ray/auth_token).
@@ -216,10 +220,13 @@ def _worker_sid(run: Path) -> int | None:
     return None if stat is None else stat[1]
 
 
-def _wait_for_victim(proc: subprocess.Popen[bytes], runs: Path, node: Node) -> tuple[Path, int]:
-    """A cell the node runs (still training: no ``model.zip``) after it finished another."""
+def _wait_for_victim(
+    proc: subprocess.Popen[bytes], runs: Path, node: Node
+) -> tuple[Path, int, dict[str, int]]:
+    """A cell the node runs (still training: no ``model.zip``) after it finished another:
+    its folder, its worker's pid, and the ``DONE`` stamps of the cells the node finished."""
     deadline = time.monotonic() + SWEEP_S
-    finished_there: set[str] = set()
+    finished: dict[str, int] = {}
     while True:
         assert proc.poll() is None, "the sweep ended before the worker node ran two cells"
         assert time.monotonic() < deadline, "the worker node never ran two cells"
@@ -227,9 +234,9 @@ def _wait_for_victim(proc: subprocess.Popen[bytes], runs: Path, node: Node) -> t
             if _worker_sid(run) != node.sid:
                 continue
             if (run / "DONE").exists():
-                finished_there.add(run.name)
-            elif finished_there and not (run / "model.zip").exists():
-                return run, int((run / "worker.pid").read_text())
+                finished.setdefault(run.name, (run / "DONE").stat().st_mtime_ns)
+            elif finished and not (run / "model.zip").exists():
+                return run, int((run / "worker.pid").read_text()), finished
         time.sleep(0.02)
 
 
@@ -241,14 +248,12 @@ def test_a_node_killed_mid_sweep_loses_no_cell(cluster: Cluster, tmp_path: Path)
     args = [sys.executable, "-m", "ltlsafe.cli", "sweep", str(config), "--out", str(out)]
     args += ["--engine", "ray", "--address", cluster.address, "--workers", "2", "--no-display"]
     log = tmp_path / "sweep.log"
+    raylet = _raylet(cluster.worker)
     with open(log, "wb") as sink:
         proc = subprocess.Popen(args, stdout=sink, stderr=subprocess.STDOUT, env=cluster.env)
     try:
-        victim, dead_worker = _wait_for_victim(proc, out / "runs", cluster.worker)
-        done_before = {
-            done.parent.name: done.stat().st_mtime_ns for done in out.glob("runs/*/DONE")
-        }
-        os.kill(_raylet(cluster.worker), signal.SIGKILL)  # the node dies, its workers too
+        victim, dead_worker, done_there = _wait_for_victim(proc, out / "runs", cluster.worker)
+        os.kill(raylet, signal.SIGKILL)  # the node dies, and its workers with it
         code = proc.wait(timeout=SWEEP_S)
     finally:
         if proc.poll() is None:
@@ -270,20 +275,19 @@ def test_a_node_killed_mid_sweep_loses_no_cell(cluster: Cluster, tmp_path: Path)
         assert json.loads((run / "result.json").read_text())["status"] == "ok", run_id
     # The cell the node was running was run again from scratch, elsewhere; the ones it had
     # finished were kept, not redone.
-    assert victim.name not in done_before
     assert int((victim / "worker.pid").read_text()) != dead_worker
-    for run_id, stamp in done_before.items():
+    for run_id, stamp in done_there.items():
         assert (out / "runs" / run_id / "DONE").stat().st_mtime_ns == stamp, run_id
 
 
 def _fake_sweep(
-    tmp_path: Path, env: dict[str, str], *extra: str
+    tmp_path: Path, env: dict[str, str], *extra: str, out: str = "fake"
 ) -> subprocess.CompletedProcess[str]:
-    """Two fake cells through the CLI, with ``extra`` arguments."""
+    """Two fake cells through the CLI into ``tmp_path/out``, with ``extra`` arguments."""
     config = tmp_path / "fake.yaml"
     config.write_text(yaml.safe_dump({**GRID, "seeds": [0]}))
     args = [sys.executable, "-m", "ltlsafe.cli", "sweep", str(config), "--out"]
-    args += [str(tmp_path / "fake"), "--cell", FAKE, "--no-display", "--engine", "ray", *extra]
+    args += [str(tmp_path / out), "--cell", FAKE, "--no-display", "--engine", "ray", *extra]
     return subprocess.run(args, capture_output=True, text=True, env=env, timeout=SWEEP_S)
 
 
@@ -302,14 +306,18 @@ def test_a_refused_token_is_one_line(cluster: Cluster, tmp_path: Path) -> None:
     ]
 
 
-def test_no_address_is_a_new_local_instance_beside_a_running_cluster(
+def test_no_address_is_a_new_local_instance_and_auto_the_running_cluster(
     cluster: Cluster, tmp_path: Path
 ) -> None:
     # Ray's own default (address None) would join the cluster that `ray start` recorded in
-    # its temp dir, and refuse --workers there.
+    # its temp dir, and refuse --workers there; `--address auto` asks for that cluster.
     assert (cluster.tmpdir / "ray" / "ray_current_cluster").is_file()
     env = {**cluster.env, "RAY_TMPDIR": str(cluster.tmpdir)}
-    done = _fake_sweep(tmp_path, env, "--workers", "1")
-    assert done.returncode == 0, done.stderr
-    assert "Connecting to existing Ray cluster" not in done.stderr
-    assert set(pd.read_csv(tmp_path / "fake" / "results.csv")["status"]) == {"ok"}
+    local = _fake_sweep(tmp_path, env, "--workers", "1")
+    assert local.returncode == 0, local.stderr
+    assert "Connecting to existing Ray cluster" not in local.stderr
+    joined = _fake_sweep(tmp_path, env, "--address", "auto", out="auto")
+    assert joined.returncode == 0, joined.stderr
+    assert "Connecting to existing Ray cluster" in joined.stderr
+    for out in ("fake", "auto"):
+        assert set(pd.read_csv(tmp_path / out / "results.csv")["status"]) == {"ok"}

@@ -1,10 +1,11 @@
 """The Ray engine: sweep cells (or training chains, one Ray task each) as Ray tasks, on a
 cluster or a local Ray instance.
 
-The address follows Ray's conventions (``--address``, else ``RAY_ADDRESS``, else a new
-local instance: not a cluster that ``ray start`` left running on this machine, which
-``--address auto`` joins). ``ray.init`` retries an unreachable address for minutes, so the address
-is tried first with a plain TCP connection and refused at once with a one-line error.
+The address follows Ray's conventions (``--address``, else ``RAY_ADDRESS``), but no address
+means a new local instance, never a cluster that ``ray start`` left running on this machine
+(``--address auto`` joins that one). ``ray.init`` retries an unreachable address for
+minutes, so the address is tried first with a plain TCP connection and refused at once with
+a one-line error.
 """
 
 from __future__ import annotations
