@@ -183,10 +183,11 @@ def cluster() -> Iterator[Cluster]:
         env={**env, "HOME": str(root)},
     )
     token = root / ".ray" / "auth_token"
-    if made.returncode != 0 or not token.is_file():
+    if token.is_file():
+        env["RAY_AUTH_TOKEN_PATH"] = str(token)
+    elif b"No such command" not in made.stderr:  # else a Ray from before token authentication
         shutil.rmtree(root, ignore_errors=True)
         pytest.skip(f"`ray get-auth-token --generate` failed: {made.stderr.decode()[-200:]}")
-    env["RAY_AUTH_TOKEN_PATH"] = str(token)
     gcs, dashboard, agent_head, agent_worker = _free_ports(4)
     common = ["--num-cpus", "1", "--object-store-memory", "100000000", "--disable-usage-stats"]
     common += ["--node-ip-address", "127.0.0.1", "--min-worker-port", "0", "--max-worker-port", "0"]
@@ -291,10 +292,17 @@ def _fake_sweep(
     return subprocess.run(args, capture_output=True, text=True, env=env, timeout=SWEEP_S)
 
 
-def test_a_refused_token_is_one_line(cluster: Cluster, tmp_path: Path) -> None:
-    wrong = tmp_path / "token"
-    wrong.write_text("not-the-cluster-token")
-    env = {**cluster.env, "RAY_AUTH_TOKEN_PATH": str(wrong)}
+@pytest.mark.parametrize("token", ["wrong", "none"])
+def test_a_refused_token_is_one_line(cluster: Cluster, tmp_path: Path, token: str) -> None:
+    if "RAY_AUTH_TOKEN_PATH" not in cluster.env:
+        pytest.skip("this Ray has no token authentication")
+    env = dict(cluster.env)
+    if token == "wrong":
+        (tmp_path / "token").write_text("not-the-cluster-token")
+        env["RAY_AUTH_TOKEN_PATH"] = str(tmp_path / "token")
+    else:  # no token at all: an empty home, no RAY_AUTH_TOKEN_PATH
+        del env["RAY_AUTH_TOKEN_PATH"]
+        env["HOME"] = str(tmp_path)
     done = _fake_sweep(tmp_path, env, "--address", cluster.address)
     assert done.returncode == 2
     assert "Traceback" not in done.stderr
