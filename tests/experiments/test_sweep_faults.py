@@ -11,6 +11,7 @@ import socket
 import subprocess
 import sys
 import time
+import types
 from pathlib import Path
 
 import pandas as pd
@@ -19,8 +20,12 @@ import yaml
 
 from ltlsafe.cli import main
 from ltlsafe.errors import ConfigError
+from ltlsafe.experiments import ray_engine
+from ltlsafe.experiments.chain import Task
 from ltlsafe.experiments.grid import expand, load_sweep
 from ltlsafe.experiments.lock import SweepLock
+from ltlsafe.experiments.progress import SweepProgress
+from ltlsafe.experiments.protocol import CellOutcome
 from ltlsafe.experiments.sweep import run_sweep
 
 FAKE = "ltlsafe.experiments.fake:fake_cell"
@@ -364,3 +369,70 @@ def test_an_unreachable_ray_address_is_one_line(
     assert f"--address {address!r}: cannot reach a Ray cluster there" in line
     assert main([*args, "--address", "head:notaport"]) == 2
     assert "expected HOST:PORT" in _one_line_error(capsys, "sweep")
+
+
+class _OneCpuRay:
+    """Ray as the engine's driver loop sees it, with one CPU and a virtual clock: tasks run
+    one at a time for ``duration`` s each, the others wait in the queue. A task's worker
+    writes its pid to its cells' folders when it begins (as ``begin_cell`` does)."""
+
+    def __init__(self, duration: float) -> None:
+        self.now = 0.0
+        self.duration = duration
+        self.queue: list[tuple[object, list[str], list[dict]]] = []
+        self.began: float | None = None
+        self.done: dict[object, list[dict]] = {}
+        self.cancelled: list[object] = []
+
+    def remote(self, **options: object):
+        return lambda fn: types.SimpleNamespace(remote=self._submit)
+
+    def _submit(self, cell_fn: str, cells: list[dict], dirs: list[str], timeout: float):
+        ref = object()
+        self.queue.append((ref, dirs, cells))
+        self._begin()
+        return ref
+
+    def _begin(self) -> None:
+        if self.began is None and self.queue:
+            self.began = self.now
+            for path in self.queue[0][1]:
+                Path(path).mkdir(parents=True, exist_ok=True)
+                (Path(path) / "worker.pid").write_text(f"{1000 + len(self.done)}\n")
+
+    def available_resources(self) -> dict[str, float]:
+        return {"CPU": 1.0}
+
+    def wait(self, refs: list[object], num_returns: int, timeout: float):
+        self.now += timeout
+        if self.began is None or self.now - self.began < self.duration:
+            return [], refs
+        ref, _, cells = self.queue.pop(0)
+        self.done[ref] = cells
+        self.began = None
+        self._begin()
+        return [ref], [r for r in refs if r is not ref]
+
+    def get(self, ref: object) -> list[CellOutcome]:
+        return [CellOutcome(c["run_id"], "ok", self.duration) for c in self.done[ref]]
+
+    def cancel(self, ref: object, force: bool = False) -> None:
+        self.cancelled.append(ref)
+
+
+@pytest.mark.parametrize(("duration", "cancelled"), [(9.0, 0), (16.0, 2)])
+def test_ray_deadline_runs_from_the_start_of_a_task_not_its_submission(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, duration: float, cancelled: int
+) -> None:
+    # Two cells, --cell-timeout 10 (the driver's deadline: 10 + 5 s after a task began), two
+    # in flight on one CPU: the second waits in Ray's queue while the first runs. 9 s cells
+    # are within their time, however long they waited; 16 s cells are not, both cancelled.
+    fake = _OneCpuRay(duration)
+    monkeypatch.setattr(ray_engine, "time", types.SimpleNamespace(monotonic=lambda: fake.now))
+    cells = _spec().cells[:2]
+    progress = SweepProgress(len(cells), enabled=False, workers=2)
+    results: dict[str, CellOutcome] = {}
+    todo = [Task((cell,)) for cell in cells]
+    ray_engine._run_tasks(fake, todo, tmp_path, FAKE, 2, progress, 10.0, results)
+    assert len(fake.cancelled) == cancelled
+    assert sorted(results) == sorted(cell.run_id for cell in cells)

@@ -150,7 +150,11 @@ def _run_tasks(
 ) -> None:
     remote = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1)(_ray_execute)
     refs: dict[Any, Task] = {}
+    # The deadline runs from when a worker began the task, not from its submission: a task
+    # may wait in Ray's queue for a CPU (more tasks than CPUs: --workers, or a node died),
+    # and a retry starts afresh in another worker.
     started: dict[Any, float] = {}
+    runners: dict[Any, set[str]] = {}
     timed_out: set[Any] = set()
     try:
         pending = collections.deque(todo)
@@ -161,7 +165,7 @@ def _run_tasks(
                 cells = [cell.to_dict() for cell in task.cells]
                 ref = remote.remote(cell_fn, cells, member_dirs(task, runs), timeout)
                 refs[ref] = task
-                started[ref] = time.monotonic()
+                runners[ref] = set()
                 progress.start_task(task, runs)
             ready, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
             progress.poll()
@@ -169,6 +173,10 @@ def _run_tasks(
             for ref, task in refs.items():  # the alarm inside the task did not stop it
                 limit = task.timeout(timeout)
                 if limit is None or ref in timed_out:
+                    continue
+                if _new_runner(task, runs, runners[ref]):
+                    started[ref] = time.monotonic()
+                if ref not in started:
                     continue
                 if time.monotonic() - started[ref] > limit + deadline_grace(limit):
                     timed_out.add(ref)
@@ -186,6 +194,21 @@ def _run_tasks(
         for ref in refs:
             ray.cancel(ref, force=True)
         raise
+
+
+def _new_runner(task: Task, runs: Path, seen: set[str]) -> bool:
+    """Whether a process not in ``seen`` (added) began one of the task's cells: the
+    ``worker.pid`` each cell's worker writes first."""
+    fresh = False
+    for cell in task.cells:
+        try:
+            pid = (runs / cell.run_id / "worker.pid").read_text(encoding="utf-8").strip()
+        except (OSError, ValueError):
+            continue
+        if pid and pid not in seen:
+            seen.add(pid)
+            fresh = True
+    return fresh
 
 
 def _failed_task(
