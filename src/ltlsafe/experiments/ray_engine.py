@@ -1,9 +1,11 @@
 """The Ray engine: sweep cells (or training chains, one Ray task each) as Ray tasks, on a
 cluster or a local Ray instance.
 
-The address follows Ray's conventions (``--address``, else ``RAY_ADDRESS``, else a new
-local instance). ``ray.init`` retries an unreachable address for minutes, so the address
-is tried first with a plain TCP connection and refused at once with a one-line error.
+The address follows Ray's conventions (``--address``, else ``RAY_ADDRESS``), but no address
+means a new local instance, never a cluster that ``ray start`` left running on this machine
+(``--address auto`` joins that one). ``ray.init`` retries an unreachable address for
+minutes, so the address is tried first with a plain TCP connection and refused at once with
+a one-line error.
 """
 
 from __future__ import annotations
@@ -97,27 +99,46 @@ def run_ray(
         return results
     started_here = not ray.is_initialized()
     if started_here:
-        target = address or os.environ.get("RAY_ADDRESS") or None
-        kwargs: dict[str, Any] = {
-            "include_dashboard": False,
-            "log_to_driver": False,
-            "runtime_env": {"env_vars": {"OMP_NUM_THREADS": "1"}},
-        }
-        if target is None:
-            kwargs["num_cpus"] = workers or os.cpu_count() or 1
-        else:
-            check_reachable(target)
-        try:
-            ray.init(address=target, **kwargs)
-        except (ConnectionError, RuntimeError, ValueError) as exc:
-            message = " ".join(str(exc).split())[:300]
-            raise ConfigError(f"--address {target!r}: Ray cannot connect ({message})") from None
+        _connect(ray, address or os.environ.get("RAY_ADDRESS") or None, workers)
     try:
         _run_tasks(ray, todo, runs, cell_fn, workers, progress, timeout, results, check)
     finally:
         if started_here:
             ray.shutdown()
     return results
+
+
+def _connect(ray: Any, target: str | None, workers: int | None) -> None:
+    """``ray.init`` on the cluster at ``target``, or on a new local instance (``None``).
+
+    Raises:
+        ConfigError: Ray cannot connect, or the cluster refuses this machine's token.
+    """
+    kwargs: dict[str, Any] = {
+        "include_dashboard": False,
+        "log_to_driver": False,
+        "runtime_env": {"env_vars": {"OMP_NUM_THREADS": "1"}},
+    }
+    if target is None:
+        # "local", not None: given None, Ray would join a cluster that `ray start` left
+        # running on this machine (and refuse num_cpus there).
+        target = "local"
+        kwargs["num_cpus"] = workers or os.cpu_count() or 1
+    else:
+        check_reachable(target)
+    # Token authentication (and its error) came with Ray 2.5x; older Rays raise nothing new.
+    refused = getattr(ray.exceptions, "AuthenticationError", ())
+    try:
+        ray.init(address=target, **kwargs)
+    except refused:
+        raise ConfigError(
+            f"--address {target!r}: the cluster refused this machine's Ray token (missing or "
+            f"different); copy the head node's `ray get-auth-token` output to "
+            f"~/.ray/auth_token here, or to a file that RAY_AUTH_TOKEN_PATH names"
+        ) from None
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        message = " ".join(str(exc).split())[:300]
+        raise ConfigError(f"--address {target!r}: Ray cannot connect ({message})") from None
 
 
 def _run_tasks(
@@ -133,7 +154,11 @@ def _run_tasks(
 ) -> None:
     remote = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1)(_ray_execute)
     refs: dict[Any, Task] = {}
+    # The deadline runs from when a worker began the task, not from its submission: a task
+    # may wait in Ray's queue for a CPU (more tasks than CPUs: --workers, or a node died),
+    # and a retry starts afresh in another worker.
     started: dict[Any, float] = {}
+    runners: dict[Any, set[str]] = {}
     timed_out: set[Any] = set()
     try:
         pending = collections.deque(todo)
@@ -144,7 +169,7 @@ def _run_tasks(
                 cells = [cell.to_dict() for cell in task.cells]
                 ref = remote.remote(cell_fn, cells, member_dirs(task, runs), timeout)
                 refs[ref] = task
-                started[ref] = time.monotonic()
+                runners[ref] = set()
                 progress.start_task(task, runs)
             ready, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
             if check is not None:
@@ -154,6 +179,10 @@ def _run_tasks(
             for ref, task in refs.items():  # the alarm inside the task did not stop it
                 limit = task.timeout(timeout)
                 if limit is None or ref in timed_out:
+                    continue
+                if _new_runner(task, runs, runners[ref]):
+                    started[ref] = time.monotonic()
+                if ref not in started:
                     continue
                 if time.monotonic() - started[ref] > limit + deadline_grace(limit):
                     timed_out.add(ref)
@@ -171,6 +200,21 @@ def _run_tasks(
         for ref in refs:
             ray.cancel(ref, force=True)
         raise
+
+
+def _new_runner(task: Task, runs: Path, seen: set[str]) -> bool:
+    """Whether a process not in ``seen`` (added) began one of the task's cells: the
+    ``worker.pid`` each cell's worker writes first."""
+    fresh = False
+    for cell in task.cells:
+        try:
+            pid = (runs / cell.run_id / "worker.pid").read_text(encoding="utf-8").strip()
+        except (OSError, ValueError):
+            continue
+        if pid and pid not in seen:
+            seen.add(pid)
+            fresh = True
+    return fresh
 
 
 def _failed_task(
