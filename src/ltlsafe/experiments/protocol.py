@@ -28,6 +28,7 @@ from typing import Any
 from ltlsafe.atomic import write_json, write_text
 from ltlsafe.errors import ConfigError, LtlsafeError, output_error
 from ltlsafe.experiments.grid import Cell
+from ltlsafe.rundir.cells import read_cell_record
 from ltlsafe.rundir.lock import RUN_LOCK, FolderLock, run_lock
 
 CellFn = Callable[[Cell, Path], Mapping[str, Any]]
@@ -93,18 +94,15 @@ def cell_state(cell: Cell, run_dir: Path) -> str:
     """
     if not run_dir.exists():
         return "missing"
-    if not is_complete(run_dir):
+    record = read_cell_record(run_dir)  # the one judge (ltlsafe.rundir.cells)
+    if not record.complete or record.cell is None:
         return "incomplete"
-    recorded = read_object(run_dir / "cell.json")
-    result = read_object(run_dir / "result.json")
-    if recorded is None or result is None or result.get("status") != "ok":
-        return "incomplete"
-    return "complete" if _canonical(recorded) == _canonical(cell.to_dict()) else "different"
+    return "complete" if _canonical(record.cell) == _canonical(cell.to_dict()) else "different"
 
 
 def is_complete(run_dir: Path) -> bool:
-    """``DONE`` exists (written last); :func:`cell_state` also checks the other files."""
-    return (run_dir / "DONE").is_file()
+    """Whether the run in ``run_dir`` finished well (:func:`ltlsafe.rundir.cells.read_cell_record`)."""
+    return read_cell_record(run_dir).complete
 
 
 def execute_cell(

@@ -43,12 +43,14 @@ import functools
 import math
 import os
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 from ltlsafe.atomic import write_json
 from ltlsafe.errors import ConfigError, OutputError, output_error
-from ltlsafe.experiments.chain import CHAIN_CELL_FN, plan_tasks
+from ltlsafe.experiments.chain import CHAIN_CELL_FN, Task, plan_tasks
 from ltlsafe.experiments.grid import Cell, SweepSpec
 from ltlsafe.experiments.lock import LOCK_NAME, SweepLock
 from ltlsafe.experiments.pool import MAX_ATTEMPTS, run_local
@@ -66,7 +68,85 @@ from ltlsafe.experiments.ray_engine import run_ray
 from ltlsafe.rundir.lock import FolderGone
 
 DEFAULT_CELL_FN = CHAIN_CELL_FN  # the real cell: train → evaluate → verify
-ENGINES = ("local", "ray")
+
+
+@dataclass(frozen=True)
+class SweepOptions:
+    """How a sweep runs (the arguments of :func:`run_sweep` after the spec and folder)."""
+
+    engine: str = "local"
+    workers: int | None = None
+    address: str | None = None
+    resume: bool = False
+    cell_fn: str = DEFAULT_CELL_FN
+    display: bool | str = True
+    write_results: bool = True
+    cell_timeout: float | None = None
+    chain: bool = True
+
+    def validate(self) -> None:
+        """Refuse an unknown engine, bad ``workers`` or ``cell_timeout``, or a cell function
+        that does not load — before any worker starts."""
+        if self.engine not in ENGINES:
+            raise ConfigError(f"--engine {self.engine!r} is unknown; allowed: {', '.join(ENGINES)}")
+        if self.workers is not None and self.workers < 1:
+            raise ConfigError(f"--workers must be ≥ 1, got {self.workers}")
+        timeout = self.cell_timeout
+        if timeout is not None and not (math.isfinite(timeout) and timeout > 0):
+            raise ConfigError(f"--cell-timeout must be a number of seconds > 0, got {timeout}")
+        resolve_cell_fn(self.cell_fn)
+
+
+class Engine(Protocol):
+    """What runs a sweep's tasks: the local process pool or Ray.
+
+    ``run`` executes every task (a cell, or a training chain of cells) into ``runs`` and
+    returns the outcomes by run id; ``check`` is called at least every half second and stops
+    the sweep (its workers killed, its tasks cancelled) by raising.
+    """
+
+    def __call__(
+        self,
+        tasks: Sequence[Task],
+        runs: Path,
+        options: SweepOptions,
+        progress: SweepProgress,
+        check: Callable[[], None],
+    ) -> dict[str, CellOutcome]: ...
+
+
+def _local_engine(
+    tasks: Sequence[Task],
+    runs: Path,
+    options: SweepOptions,
+    progress: SweepProgress,
+    check: Callable[[], None],
+) -> dict[str, CellOutcome]:
+    workers = options.workers or os.cpu_count() or 1
+    return run_local(tasks, runs, options.cell_fn, workers, progress, options.cell_timeout, check)
+
+
+def _ray_engine(
+    tasks: Sequence[Task],
+    runs: Path,
+    options: SweepOptions,
+    progress: SweepProgress,
+    check: Callable[[], None],
+) -> dict[str, CellOutcome]:
+    return run_ray(
+        tasks,
+        runs,
+        options.cell_fn,
+        options.workers,
+        options.address,
+        progress,
+        options.cell_timeout,
+        check,
+    )
+
+
+#: Engine name → the engine (``--engine``).
+ENGINES: dict[str, Engine] = {"local": _local_engine, "ray": _ray_engine}
 
 
 @dataclass
@@ -135,13 +215,10 @@ def run_sweep(
             for a resume. :class:`~ltlsafe.rundir.lock.FolderGone` when the folder was
             deleted while the sweep ran.
     """
-    if engine not in ENGINES:
-        raise ConfigError(f"--engine {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
-    if workers is not None and workers < 1:
-        raise ConfigError(f"--workers must be ≥ 1, got {workers}")
-    if cell_timeout is not None and not (math.isfinite(cell_timeout) and cell_timeout > 0):
-        raise ConfigError(f"--cell-timeout must be a number of seconds > 0, got {cell_timeout}")
-    resolve_cell_fn(cell_fn)  # fail before starting workers
+    options = SweepOptions(
+        engine, workers, address, resume, cell_fn, display, write_results, cell_timeout, chain
+    )
+    options.validate()
     out = Path(out_dir)
     runs = out / "runs"
     try:
@@ -151,20 +228,7 @@ def run_sweep(
     started = time.perf_counter()
     with SweepLock(out) as lock:
         try:
-            outcomes = _run_locked(
-                lock,
-                spec,
-                out,
-                engine,
-                workers,
-                address,
-                resume,
-                cell_fn,
-                display,
-                write_results,
-                cell_timeout,
-                chain and spec.chain and cell_fn == DEFAULT_CELL_FN,
-            )
+            outcomes = _run_locked(lock, spec, out, options)
         except FolderGone:
             raise  # no finished cells to keep: the folder is gone
         except OutputError as exc:
@@ -178,18 +242,7 @@ def run_sweep(
 
 
 def _run_locked(
-    lock: SweepLock,
-    spec: SweepSpec,
-    out: Path,
-    engine: str,
-    workers: int | None,
-    address: str | None,
-    resume: bool,
-    cell_fn: str,
-    display: bool | str,
-    write_results: bool,
-    cell_timeout: float | None,
-    chain: bool,
+    lock: SweepLock, spec: SweepSpec, out: Path, options: SweepOptions
 ) -> dict[str, CellOutcome]:
     """The sweep itself, with the directory's lock held."""
     runs = out / "runs"
@@ -202,7 +255,7 @@ def _run_locked(
         if state == "missing":
             todo.append(cell)
             continue
-        if not resume:
+        if not options.resume:
             raise ConfigError(
                 f"run directory {str(run_dir)!r} already exists; pass --resume to continue "
                 f"this sweep or choose another --out"
@@ -220,37 +273,35 @@ def _run_locked(
 
     # Chains are formed among the cells still to run: a resume trains to the largest budget
     # still needed.
+    chain = options.chain and spec.chain and options.cell_fn == DEFAULT_CELL_FN
     tasks = plan_tasks(todo, chain=chain)
-    n_workers = workers or os.cpu_count() or 1
+    local = options.engine == "local"
     progress = SweepProgress(
         len(spec.cells),
         skipped=len(outcomes),
-        enabled=bool(display),
-        live=display is True,
-        workers=n_workers if engine == "local" else workers,
+        enabled=bool(options.display),
+        live=options.display is True,
+        workers=(options.workers or os.cpu_count() or 1) if local else options.workers,
     )
     progress.plan(tasks)
     try:
         with progress:
-            if engine == "local":
-                results = run_local(tasks, runs, cell_fn, n_workers, progress, cell_timeout, check)
-            else:
-                results = run_ray(
-                    tasks, runs, cell_fn, workers, address, progress, cell_timeout, check
-                )
+            results = ENGINES[options.engine](tasks, runs, options, progress, check)
         check()  # a folder deleted after the last cell: no success to report either
     except FolderGone:
         raise  # nothing to write the table into
     except BaseException:
         check()  # a worker's error may be the folder's loss (a write refused): say that
-        if write_results:
+        if options.write_results:
             # The table of what finished, if the disk lets us; the first error is the news.
             with contextlib.suppress(Exception):
                 _write_results(out)
         raise
-    if write_results:
+    if options.write_results:
         _write_results(out)
-        if cell_fn == DEFAULT_CELL_FN:  # real cells: the reference rows on the same episodes
+        if (
+            options.cell_fn == DEFAULT_CELL_FN
+        ):  # real cells: the reference rows on the same episodes
             from ltlsafe.experiments.references import write_references
 
             write_references(spec.cells, out)
@@ -288,6 +339,8 @@ def _write_results(out: Path) -> None:
 __all__ = [
     "DEFAULT_CELL_FN",
     "ENGINES",
+    "Engine",
+    "SweepOptions",
     "MAX_ATTEMPTS",
     "CellFn",
     "CellOutcome",

@@ -29,6 +29,7 @@ import pandas as pd
 from ltlsafe.atomic import atomic_path
 from ltlsafe.rundir import check_run_id
 from ltlsafe.rundir import read_json_or_none as read_object
+from ltlsafe.rundir.cells import read_cell_record
 
 BOOK_COLUMNS = ["run_id", "experiment", "block", "status", "error", "elapsed_s"]
 CONFIG_ORDER = ["arm", "mode", "total_timesteps", "learning_rate", "seed"]
@@ -46,37 +47,24 @@ def read_run(run_dir: Path) -> dict[str, Any] | None:
     columns the cell did not set (``learning_rate`` in a block that leaves it out) hold
     the value the run used: the sweep's base config, else the training default.
     """
-    cell_path = run_dir / "cell.json"
-    if not cell_path.exists():
+    record = read_cell_record(run_dir)  # the sweep's own judge of where the run stands
+    if record.status == "missing":
         return None
     row: dict[str, Any] = {
         "run_id": run_dir.name,
         "experiment": "",
         "block": "",
-        "status": "incomplete",
-        "error": "",
+        "status": record.status,
+        "error": record.error,
         "elapsed_s": float("nan"),
     }
-    cell = read_object(cell_path)
-    if cell is None:
-        return {**row, "error": "cell.json cannot be read (damaged); a resume redoes this run"}
-    if cell.get("run_id", run_dir.name) != run_dir.name:
-        return {**row, "error": f"cell.json names run {cell.get('run_id')!r}, not its folder"}
-    result_path = run_dir / "result.json"
-    result = read_object(result_path)
-    if result is None:
-        damaged = result_path.exists()
-        result = {"status": "incomplete", "metrics": {}}
-        if damaged:
-            result["error"] = "result.json cannot be read (damaged); a resume redoes this run"
-    status = str(result.get("status", "incomplete"))
-    if status == "ok" and not (run_dir / "DONE").is_file():
-        status = "incomplete"
+    cell = record.cell
+    if cell is None or record.error.startswith("cell.json names run"):
+        return row
+    result = record.result or {"metrics": {}}
     row.update(
         experiment=cell.get("experiment", ""),
         block=cell.get("block", ""),
-        status=status,
-        error=result.get("error", ""),
         elapsed_s=result.get("elapsed_s", float("nan")),
     )
     overrides = _dict(cell.get("overrides"))
