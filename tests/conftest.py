@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from helpers.baselines import BaselineRuns
+
 
 class SmallFilesystems:
     """Mounts tmpfs file systems under ``tmp_path``; the test skips where it cannot."""
@@ -67,3 +69,9 @@ def small_fs(tmp_path: Path) -> Iterator[SmallFilesystems]:
         yield filesystems
     finally:
         filesystems.unmount_all()
+
+
+@pytest.fixture(scope="session")
+def baseline_runs(tmp_path_factory: pytest.TempPathFactory) -> BaselineRuns:
+    """Evaluated random baselines, built once per session (:mod:`helpers.baselines`)."""
+    return BaselineRuns(tmp_path_factory.mktemp("baselines"))

@@ -19,6 +19,7 @@ import pytest
 import torch
 import yaml
 
+from helpers.model_files import model_parts
 from ltlsafe.cli import main
 from ltlsafe.errors import ConfigError
 from ltlsafe.experiments.chain import (
@@ -34,7 +35,6 @@ from ltlsafe.experiments.pool import _LocalRun
 from ltlsafe.experiments.progress import SweepProgress, fit_cost
 from ltlsafe.experiments.protocol import begin_cell, execute_cell, write_ok
 from ltlsafe.experiments.sweep import DEFAULT_CELL_FN, run_sweep
-from model_files import model_parts
 
 FAKE = "ltlsafe.experiments.fake:fake_cell"
 #: A tiny Nuclear study: 4 × 64 = 256 samples a rollout, the paper's hub and penalty.

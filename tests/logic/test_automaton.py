@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
-from strategies import formulas
 
+from helpers.strategies import formulas
 from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.logic.automaton import (
     MAX_LETTERS,

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 from hypothesis import given, settings
-from strategies import formulas
 
+from helpers.strategies import formulas
 from ltlsafe.errors import LtlsafeError
 from ltlsafe.logic.export import ExportError, to_ltlf2dfa, to_prism, to_spot
 from ltlsafe.logic.parser import parse

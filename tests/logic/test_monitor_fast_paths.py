@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from strategies import formulas, traces
 
+from helpers.strategies import formulas, traces
 from ltlsafe.errors import LabelError, LtlsafeError
 from ltlsafe.logic import Monitor, Verdict, compile
 from ltlsafe.logic.scalar import MAX_STRAIGHT

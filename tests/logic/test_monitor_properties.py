@@ -8,8 +8,8 @@ from collections import deque
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from strategies import formulas, traces
 
+from helpers.strategies import formulas, traces
 from ltlsafe.logic import Monitor, Verdict, compile, evaluate
 from ltlsafe.logic.syntax import Atom, Finally, Formula, Globally, Implies, Not, Or
 

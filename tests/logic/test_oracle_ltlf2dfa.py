@@ -21,8 +21,8 @@ from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings
-from strategies import formulas
 
+from helpers.strategies import formulas
 from ltlsafe.logic import Formula, evaluate, parse
 from ltlsafe.logic import compile as compile_monitor
 from ltlsafe.logic.export import to_ltlf2dfa

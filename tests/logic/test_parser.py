@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
-from strategies import formulas
 
+from helpers.strategies import formulas
 from ltlsafe.logic.export import to_spot
 from ltlsafe.logic.parser import LTLSyntaxError, parse
 from ltlsafe.logic.syntax import (

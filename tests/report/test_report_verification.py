@@ -17,28 +17,27 @@ from ltlsafe.report.verification import (
     verification_tables,
 )
 from ltlsafe.rundir import RunDir, read_json_object
-from ltlsafe.train import TrainConfig
-from ltlsafe.train.evaluate import evaluate, write_baseline_config
 from ltlsafe.verify.pipeline import verify_run
 
 
-def _verified(tmp_path, env, options, **kwargs):
-    config = TrainConfig.from_dict({"env": env, "env_options": options})
-    run = write_baseline_config(config, tmp_path / env)
-    evaluate(run, episodes=40, deterministic=False, seed=3, policy="random")
+def _verified(baseline_runs, tmp_path, env, options, **kwargs):
+    config = {"env": env, "env_options": options}
+    run = baseline_runs(tmp_path / env, config, episodes=40, seed=3)
     verify_run(run, backends=("builtin",), intervals=False, policy="random", **kwargs)
     return read_json_object(RunDir(run, "random").verify)
 
 
 @pytest.fixture(scope="module")
-def nuclear(tmp_path_factory):
+def nuclear(baseline_runs, tmp_path_factory):
     options = {"visit_target": 1, "room4_limit": 1, "max_steps": 100}
-    return _verified(tmp_path_factory.mktemp("n"), "nuclear", options, induced=True, validate=400)
+    where = tmp_path_factory.mktemp("n")
+    return _verified(baseline_runs, where, "nuclear", options, induced=True, validate=400)
 
 
 @pytest.fixture(scope="module")
-def serving(tmp_path_factory):
-    return _verified(tmp_path_factory.mktemp("s"), "serving", {"max_steps": 30}, validate=100)
+def serving(baseline_runs, tmp_path_factory):
+    where = tmp_path_factory.mktemp("s")
+    return _verified(baseline_runs, where, "serving", {"max_steps": 30}, validate=100)
 
 
 def test_exact_table_puts_three_answers_per_property(nuclear):

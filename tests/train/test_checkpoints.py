@@ -15,10 +15,10 @@ from typing import Any
 import pytest
 import torch
 
+from helpers.model_files import model_parts
 from ltlsafe.errors import ConfigError
 from ltlsafe.train import TrainConfig
 from ltlsafe.train.run import Checkpoint, train
-from model_files import model_parts
 
 BASE = {
     "env": "nuclear",

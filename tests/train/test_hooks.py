@@ -6,8 +6,8 @@ from typing import Any
 
 import numpy as np
 import pytest
-from scripted import ScriptedCore, scripted_venv
 
+from helpers.scripted import ScriptedCore, scripted_venv
 from ltlsafe.safety.lagrangian import LagrangeMultiplier
 from ltlsafe.train.hooks import ConstraintCallback
 

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from scripted import ScriptedCore, scripted_venv
 
+from helpers.scripted import ScriptedCore, scripted_venv
 from ltlsafe.config import TrainConfig
 from ltlsafe.rollout.sb3_hooks import action_probabilities
 from ltlsafe.rollout.vec_env import ConstrainedVecEnv  # noqa: F401  (scripted_venv builds it)

@@ -14,9 +14,9 @@ import tempfile
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from chains import PROPERTIES, agree, random_dtmcs
 from hypothesis import HealthCheck, given, settings
 
+from helpers.chains import PROPERTIES, agree, random_dtmcs
 from ltlsafe.verify import DTMC, check
 from ltlsafe.verify.check.backends import storm as storm_backend
 from ltlsafe.verify.model import prism_io

@@ -9,10 +9,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from chains import random_dtmc
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from helpers.chains import random_dtmc
 from ltlsafe.cli import main
 from ltlsafe.verify import DTMC, check
 from ltlsafe.verify.check.backends import builtin

@@ -15,8 +15,8 @@ import subprocess
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from chains import PROPERTIES, agree, random_dtmc
 
+from helpers.chains import PROPERTIES, agree, random_dtmc
 from ltlsafe.verify import DTMC, check
 from ltlsafe.verify.check.backends.prism import (
     FLAGS,

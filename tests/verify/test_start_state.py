@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from chains import PROPERTIES, agree, random_dtmcs
 from hypothesis import given, settings
 
+from helpers.chains import PROPERTIES, agree, random_dtmcs
 from ltlsafe.verify import DTMC, check
 from ltlsafe.verify.check import resolve_all
 from ltlsafe.verify.model.dtmc import DTMCError

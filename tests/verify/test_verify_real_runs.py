@@ -12,8 +12,6 @@ import math
 import pytest
 
 from ltlsafe.rundir.trajectories import read_trajectories
-from ltlsafe.train import TrainConfig
-from ltlsafe.train.evaluate import evaluate, write_baseline_config
 from ltlsafe.verify.pipeline import verify_run
 
 
@@ -25,10 +23,11 @@ from ltlsafe.verify.pipeline import verify_run
     ],
 )
 @pytest.mark.parametrize("abstraction", ["exact", "labels"])
-def test_storm_and_builtin_agree_on_real_trajectories(tmp_path, env, spec, options, abstraction):
-    config = TrainConfig.from_dict({"env": env, "spec": spec, "env_options": options})
-    run = write_baseline_config(config, tmp_path / "run")
-    evaluate(run, episodes=40, deterministic=False, seed=3, policy="random")
+def test_storm_and_builtin_agree_on_real_trajectories(
+    baseline_runs, tmp_path, env, spec, options, abstraction
+):
+    config = {"env": env, "spec": spec, "env_options": options}
+    run = baseline_runs(tmp_path / "run", config, episodes=40, seed=3)
     result = verify_run(
         run,
         abstraction=abstraction,

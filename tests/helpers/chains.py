@@ -1,7 +1,6 @@
 """Random DTMCs and the property list every backend comparison uses.
 
-Import from a test module in tests/verify as ``from chains import PROPERTIES, agree, random_dtmcs``
-(pytest puts the test folder on ``sys.path``).
+Import as ``from helpers.chains import PROPERTIES, agree, random_dtmcs``.
 """
 
 from __future__ import annotations

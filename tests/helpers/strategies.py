@@ -1,8 +1,6 @@
 """Hypothesis strategies for random formulas and traces (shared by the logic tests).
 
-Import from a test module in tests/logic as ``from strategies import formulas, traces``
-(pytest puts this directory on ``sys.path`` because test directories have no
-``__init__.py``).
+Import as ``from helpers.strategies import formulas, traces``.
 """
 
 from __future__ import annotations
