@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+import traceback
 from collections.abc import Sequence
 
 from ltlsafe import __version__
@@ -23,6 +25,10 @@ COMMAND_MODULES = (
     "ltlsafe.verify.commands",  # verify, mc
     "ltlsafe.experiments.commands",  # sweep, reproduce, report
 )
+
+
+#: Set to 1 to print the traceback (with the user code's frames) behind an error message.
+DEBUG_VARIABLE = "LTLSAFE_DEBUG"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,6 +55,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(handler(args) or 0)
     except LtlsafeError as exc:
+        if os.environ.get(DEBUG_VARIABLE, "").strip() not in ("", "0"):
+            # the frames of the user's code that raised, chained as the cause
+            traceback.print_exception(exc, file=sys.stderr)
         print(f"ltlsafe {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

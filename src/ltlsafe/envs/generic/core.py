@@ -48,6 +48,7 @@ class GymOptions:
     labelling: str = ""
     vec_env: str = "dummy"
     shield_simulate: bool = False
+    atoms: tuple[str, ...] = ()
 
     def env_args(self) -> dict[str, Any]:
         """The keyword arguments of :func:`~ltlsafe.envs.generic.single.make_env`."""
@@ -57,6 +58,7 @@ class GymOptions:
             "wrappers": list(self.wrappers),
             "labelling": self.labelling,
             "shield_simulate": self.shield_simulate,
+            "atoms": self.atoms,
         }
 
 
@@ -97,6 +99,8 @@ class GymCore:
         vec_env: ``dummy`` (SB3's ``DummyVecEnv``) or ``subproc`` (``SubprocVecEnv``).
         shield_simulate: Let the shield simulate candidate actions on copies
             (deterministic environments only).
+        atoms: The spec's atoms, for a default labelling that finds the names of the atoms
+            that hold in ``info["labels"]`` (a set, list or tuple).
     """
 
     extra_names: tuple[str, ...] = ()
@@ -111,13 +115,21 @@ class GymCore:
         labelling: str = "",
         vec_env: str = "dummy",
         shield_simulate: bool = False,
+        atoms: Sequence[str] = (),
     ) -> None:
         if vec_env not in VEC_ENVS:
             raise ConfigError(f"vec_env: unknown value {vec_env!r}; allowed: {', '.join(VEC_ENVS)}")
         self.options = GymOptions(
-            env_id, dict(env_kwargs or {}), tuple(wrappers), labelling, vec_env, shield_simulate
+            env_id,
+            dict(env_kwargs or {}),
+            tuple(wrappers),
+            labelling,
+            vec_env,
+            shield_simulate,
+            tuple(atoms),
         )
         self.num_envs = n = int(num_envs)
+        self._t = np.zeros(n, dtype=np.int64)  # steps into each copy's episode (messages)
         probe = make_env(**self.options.env_args())
         try:
             self._probe(probe)
@@ -165,8 +177,12 @@ class GymCore:
     # --- the core contract -----------------------------------------------------------------
 
     def _reset_one(self, i: int, seed: int | None) -> None:
-        obs, _ = self.venv.env_method("reset", seed=seed, indices=[i])[0]
+        obs, info = self.venv.env_method("reset", seed=seed, indices=[i])[0]
+        if ERROR_KEY in info:
+            _raise_remote(info[ERROR_KEY])
+        self._check_finite(i, np.asarray(obs), "the first observation", "reset")
         self._obs[i] = obs
+        self._t[i] = 0
 
     def reset(self, seed: int | Sequence[int] | None = None) -> np.ndarray:
         """Reset every copy; an int seed ``s`` gives copy ``i`` the seed ``s + i``."""
@@ -184,6 +200,7 @@ class GymCore:
         for i in np.flatnonzero(mask):
             if self._autoreset[i]:
                 self._obs[i] = self._next[i]  # SB3 reset it at the end of the last step
+                self._t[i] = 0
             else:
                 self._reset_one(int(i), None)
         self._autoreset[np.asarray(mask, dtype=bool)] = False
@@ -200,22 +217,53 @@ class GymCore:
         truncated = np.zeros(n, dtype=bool)
         self._next = np.asarray(obs, dtype=np.float32)
         out = self._next.copy()
+        self._t += 1
         for i, info in enumerate(infos):
             if ERROR_KEY in info:
                 _raise_remote(info[ERROR_KEY])
-            step_labels = info[LABELS_KEY]
-            for name, column in labels.items():
-                if name not in step_labels:
-                    raise missing_label(self.label_source, name, list(step_labels))
-                column[i] = step_labels[name]
+            self._store_labels(i, info[LABELS_KEY], labels)
             if dones[i]:
                 out[i] = info["terminal_observation"]
                 truncated[i] = bool(info.get("TimeLimit.truncated", False))
+                reset_info = self.venv.reset_infos[i] or {}
+                if ERROR_KEY in reset_info:  # the autoreset SB3 made after the episode
+                    _raise_remote(reset_info[ERROR_KEY])
+            self._check_finite(i, out[i], "an observation", "step")
+            self._check_finite(i, np.asarray(reward[i]), "a reward", "step")
         dones = np.asarray(dones, dtype=bool)
         self._autoreset = dones.copy()
         self._obs = out.copy()
         terminated = dones & ~truncated
         return out, np.asarray(reward, np.float64), terminated, truncated, labels, {}
+
+    def _store_labels(
+        self, i: int, step_labels: Mapping[str, Any], labels: dict[str, np.ndarray]
+    ) -> None:
+        """Copy ``i``'s labels into the columns; a label keeps the kind of the probe step."""
+        for name, column in labels.items():
+            if name not in step_labels:
+                raise missing_label(self.label_source, name, list(step_labels))
+            value = step_labels[name]
+            boolean = isinstance(value, (bool, np.bool_))
+            if self._boolean[name] and not boolean and value not in (0, 1):  # 0.3 → True
+                raise LabelError(
+                    f"{self.label_source} returned label {name!r} = {value!r} on step "
+                    f"{int(self._t[i])} of copy {i}; it was Boolean on the first step, "
+                    "and a label keeps its kind (return a bool on every step, or a "
+                    "number on every step for a numeric signal)"
+                )
+            column[i] = value
+
+    def _check_finite(self, i: int, values: np.ndarray, what: str, stage: str) -> None:
+        """Refuse NaN or infinite observations and rewards, naming the environment and step."""
+        if np.isfinite(values).all():
+            return
+        step = "its reset" if stage == "reset" else f"step {int(self._t[i])} of its episode"
+        raise ConfigError(
+            f"env: {self.options.env_id!r} returned {what} with NaN or infinite values "
+            f"(copy {i}, {step}); the policy cannot learn from it: fix the environment or "
+            "add a wrapper that keeps its values finite"
+        )
 
     def _predict_labels(
         self, actions: np.ndarray, rows: np.ndarray | None = None

@@ -25,10 +25,35 @@ from typing import Any
 
 import numpy as np
 
-from ltlsafe.errors import ConfigError, LabelError
+from ltlsafe.errors import ConfigError, LabelError, LtlsafeError
 
 #: What the labelling returns: label name → Python/numpy bool or real number.
 Labels = dict[str, Any]
+#: Container types of ``info["labels"]`` read as the names of the atoms that hold (MASA's
+#: convention); any other mapping is ``{label: value}``.
+NAME_COLLECTIONS = (set, frozenset, list, tuple)
+#: The longest user exception text a message quotes (a message stays one readable line).
+MAX_QUOTED = 300
+
+
+def describe_exception(exc: BaseException) -> str:
+    """``Type: message`` of a user's exception on one line (long messages are cut)."""
+    text = " ".join(str(exc).split())
+    if len(text) > MAX_QUOTED:
+        text = text[: MAX_QUOTED - 1] + "…"
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def hook_error(field: str, what: str, exc: BaseException) -> LtlsafeError:
+    """The one-line error for user code that raised: ``field: what raised Type: message``.
+
+    An :class:`LtlsafeError` the user code raised itself keeps its class and message; any
+    other exception becomes a :class:`ConfigError` (the caller chains the original, so
+    ``LTLSAFE_DEBUG=1`` shows the user's frames).
+    """
+    if isinstance(exc, LtlsafeError):
+        return exc
+    return ConfigError(f"{field}: {what} raised {describe_exception(exc)}")
 
 
 def load_target(field: str, target: str, *, kind: str = "function") -> Any:
@@ -67,11 +92,26 @@ def wants_env(function: Callable[..., Any]) -> bool:
         return False
 
 
-def default_labels(obs: Any, action: Any, info: Mapping[str, Any]) -> Labels:
-    """``info["labels"]``, else the Boolean and numeric entries of ``info``."""
+def default_labels(
+    obs: Any, action: Any, info: Mapping[str, Any], atoms: Sequence[str] = ()
+) -> Labels:
+    """``info["labels"]``, else the Boolean and numeric entries of ``info``.
+
+    ``info["labels"]`` may be a mapping ``{label: value}`` or a set (list, tuple) of the
+    names of the atoms that hold: each of ``atoms`` (the spec's) is then ``True`` when its
+    name is in it and ``False`` otherwise.
+    """
     labels = info.get("labels")
     if isinstance(labels, Mapping):
         return dict(labels)
+    if isinstance(labels, NAME_COLLECTIONS):
+        if not atoms:
+            raise ConfigError(
+                "labelling: info['labels'] is a collection of atom names, and the atoms to "
+                "read from it are those of the spec: give a spec over them"
+            )
+        held = {str(name) for name in labels}
+        return {name: name in held for name in atoms}
     return {
         str(k): v
         for k, v in info.items()
@@ -84,13 +124,20 @@ class Labeller:
 
     Args:
         target: ``module:function`` of the hook, or ``""`` for :func:`default_labels`.
+        atoms: The spec's atoms (the default labelling reads a set of names in
+            ``info["labels"]`` as these atoms).
+
+    Raises:
+        ConfigError: The hook does not load, or cannot be called as ``(obs, action, info)``.
     """
 
-    def __init__(self, target: str = "") -> None:
+    def __init__(self, target: str = "", atoms: Sequence[str] = ()) -> None:
         self.target = str(target or "")
+        self.atoms = tuple(atoms)
         if self.target:
             self.function: Callable[..., Any] = load_target("labelling", self.target)
             self.source = f"labelling {self.target}"
+            check_signature(self.function, self.target)
         else:
             self.function = default_labels
             self.source = (
@@ -99,12 +146,41 @@ class Labeller:
         self.with_env = wants_env(self.function)
 
     def __call__(self, obs: Any, action: Any, info: Mapping[str, Any], env: Any) -> Labels:
-        """The checked labels of one step (``env``: the unwrapped environment)."""
-        if self.with_env:
-            out = self.function(obs, action, info, env=env)
-        else:
-            out = self.function(obs, action, info)
+        """The checked labels of one step (``env``: the unwrapped environment).
+
+        Raises:
+            ConfigError: The hook raised (the message quotes its exception) or returned
+                something other than labels.
+            LabelError: A label's value cannot be recorded.
+        """
+        try:
+            if not self.target:
+                out = default_labels(obs, action, info, self.atoms)
+            elif self.with_env:
+                out = self.function(obs, action, info, env=env)
+            else:
+                out = self.function(obs, action, info)
+        except Exception as exc:  # the user's code: any exception is its own fault
+            raise hook_error("labelling", self.target or "the default labelling", exc) from exc
         return check_labels(out, self.source)
+
+
+def check_signature(function: Callable[..., Any], target: str) -> None:
+    """Refuse a labelling hook that cannot take ``(obs, action, info)``."""
+    try:
+        signature = inspect.signature(function)
+    except (TypeError, ValueError):  # no signature to read: the first call will tell
+        return
+    try:
+        if "env" in signature.parameters:
+            signature.bind(None, None, None, env=None)
+        else:
+            signature.bind(None, None, None)
+    except TypeError:
+        raise ConfigError(
+            f"labelling: {target} takes ({', '.join(signature.parameters)}); a labelling hook is called as "
+            "(obs, action, info) or (obs, action, info, env) and returns {label: bool | number}"
+        ) from None
 
 
 def check_labels(out: Any, source: str) -> Labels:
@@ -122,6 +198,15 @@ def check_labels(out: Any, source: str) -> Labels:
                 f"{source} returned {value!r} ({type(value).__name__}) for label {name!r}; "
                 "expected a bool or a number"
             )
+        if isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_)):
+            try:
+                float(value)
+            except OverflowError:
+                raise LabelError(
+                    f"{source} returned label {name!r} = an integer of {int(value).bit_length()} "
+                    "bits, too large for a float (labels are recorded as float64, whose "
+                    "magnitude ends near 1.8e308)"
+                ) from None
         labels[str(name)] = value
     return labels
 

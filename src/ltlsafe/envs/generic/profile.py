@@ -13,6 +13,7 @@ cost, P(done), P(done ≤ k) and P(spec)), no exact model. The core is
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 from collections.abc import Mapping
@@ -26,6 +27,8 @@ from ltlsafe.errors import ConfigError
 GYM_PREFIX = "gym:"
 #: The config fields a generic core takes as its options.
 CONFIG_OPTIONS = ("env_kwargs", "wrappers", "labelling", "vec_env", "shield_simulate")
+#: The core option derived from the config's spec: its atoms (see ``GymCore``'s ``atoms``).
+ATOMS_OPTION = "atoms"
 #: Step limit when the environment declares none.
 FALLBACK_HORIZON = 1000
 _HORIZONS: dict[str, int] = {}
@@ -41,6 +44,14 @@ class GymProfile(EnvProfile):
 
         opts = _core_kwargs(options)
         return GymCore(int(num_envs), env_id=self.gym_id, **opts)
+
+    def core_options(self, config: Mapping[str, Any]) -> dict[str, Any]:
+        """The Gymnasium fields of ``config``, and the atoms of its spec."""
+        out = super().core_options(config)
+        atoms = spec_atoms(str(config.get("spec") or ""))
+        if atoms:
+            out[ATOMS_OPTION] = atoms
+        return out
 
     def make_env(
         self, options: Mapping[str, Any] | None = None, render_mode: str | None = None
@@ -61,9 +72,34 @@ class GymProfile(EnvProfile):
         return _HORIZONS[key]
 
 
+def spec_atoms(spec: str) -> tuple[str, ...]:
+    """The Boolean atoms ``spec`` reads, sorted (none for an empty or malformed spec)."""
+    from ltlsafe.errors import LtlsafeError
+    from ltlsafe.logic import parse
+    from ltlsafe.logic.syntax import Atom
+
+    if not spec.strip():
+        return ()
+    try:
+        formula = parse(spec)
+    except LtlsafeError:  # the spec check reports it, naming the field
+        return ()
+    names: set[str] = set()
+    stack: list[Any] = [formula]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, Atom):
+            names.add(node.name)
+        elif dataclasses.is_dataclass(node):
+            stack.extend(getattr(node, f.name) for f in dataclasses.fields(node))
+        elif isinstance(node, (tuple, list)):
+            stack.extend(node)
+    return tuple(sorted(names))
+
+
 def _core_kwargs(options: Mapping[str, Any] | None) -> dict[str, Any]:
     opts = dict(options or {})
-    unknown = sorted(set(opts) - set(CONFIG_OPTIONS))
+    unknown = sorted(set(opts) - {*CONFIG_OPTIONS, ATOMS_OPTION})
     if unknown:
         raise ConfigError(
             f"env_options: a Gymnasium environment takes no env_options ({', '.join(unknown)}); "

@@ -18,6 +18,7 @@ subprocess cannot raise into the trainer), and the core raises them.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import importlib
 import importlib.util
@@ -28,7 +29,13 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from ltlsafe.envs.generic.hooks import Labeller, load_target, wrapper_specs
+from ltlsafe.envs.generic.hooks import (
+    Labeller,
+    describe_exception,
+    hook_error,
+    load_target,
+    wrapper_specs,
+)
 from ltlsafe.errors import ConfigError, LtlsafeError
 
 #: ``info`` key of the step's labels (set by :class:`Labelled`).
@@ -37,6 +44,8 @@ LABELS_KEY = "ltlsafe_labels"
 ERROR_KEY = "ltlsafe_error"
 #: Packages that register Gymnasium ids on import, tried when an id is unknown.
 KNOWN_PACKAGES = ("minigrid", "highway_env")
+#: Attribute naming the config entry a user wrapper came from (``wrappers[0] mod:Class``).
+SOURCE_ATTR = "_ltlsafe_source"
 
 
 def ensure_registered(env_id: str) -> None:
@@ -64,6 +73,12 @@ def ensure_registered(env_id: str) -> None:
                 return
     close = [k for k in registry if k.lower() == env_id.lower()]
     hint = f" (did you mean {close[0]!r}?)" if close else ""
+    try:  # Gymnasium's own suggestion ("Did you mean: `FrozenLake`?") for a near miss
+        gymnasium.spec(env_id)
+    except gymnasium.error.Error as exc:
+        hint = hint or f" ({' '.join(str(exc).split())})"
+    except Exception:  # noqa: BLE001 - a malformed id: our own message says enough
+        pass
     raise ConfigError(
         f"env: Gymnasium has no environment {env_id!r}{hint}; install its package "
         "(pip install 'ltlsafe[envs]' brings minigrid and highway-env) or write env: "
@@ -74,12 +89,20 @@ def ensure_registered(env_id: str) -> None:
 def gym_make(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> gymnasium.Env[Any, Any]:
     """``gymnasium.make(env_id, **env_kwargs)`` with one-line errors naming the field."""
     ensure_registered(env_id)
+    kwargs = dict(env_kwargs or {})
     try:
-        return gymnasium.make(env_id, **dict(env_kwargs or {}))
+        return gymnasium.make(env_id, **kwargs)
+    except LtlsafeError:
+        raise
     except TypeError as exc:
-        raise ConfigError(f"env_kwargs: {env_id!r} refused them: {exc}") from None
+        raise ConfigError(f"env_kwargs: {env_id!r} refused them: {exc}") from exc
     except gymnasium.error.Error as exc:
-        raise ConfigError(f"env: {exc}") from None
+        raise ConfigError(f"env: {exc}") from exc
+    except Exception as exc:  # the environment's own constructor (a bad map name, …)
+        field = f"env_kwargs {kwargs}" if kwargs else "env"
+        raise ConfigError(
+            f"{field}: gymnasium.make({env_id!r}) raised {describe_exception(exc)}"
+        ) from exc
 
 
 def apply_wrappers(
@@ -90,9 +113,19 @@ def apply_wrappers(
         cls = load_target(f"wrappers[{i}]", target, kind="class")
         try:
             env = cls(env, **kwargs)
+        except LtlsafeError:
+            raise
         except TypeError as exc:
-            raise ConfigError(f"wrappers[{i}]: {target} refused its arguments: {exc}") from None
+            raise ConfigError(f"wrappers[{i}]: {target} refused its arguments: {exc}") from exc
+        except Exception as exc:  # the wrapper's own __init__ (a bad argument value, …)
+            raise hook_error(f"wrappers[{i}]", f"{target}({_kwargs_text(kwargs)})", exc) from exc
+        with contextlib.suppress(AttributeError, TypeError):  # its faults name this entry
+            setattr(env, SOURCE_ATTR, f"wrappers[{i}] {target}")
     return env
+
+
+def _kwargs_text(kwargs: Mapping[str, Any]) -> str:
+    return ", ".join(f"{k}={v!r}" for k, v in kwargs.items())
 
 
 def make_env(
@@ -102,20 +135,34 @@ def make_env(
     labelling: str = "",
     shield_simulate: bool = False,
     render_mode: str | None = None,
+    atoms: Sequence[str] = (),
 ) -> gymnasium.Env[Any, Any]:
-    """One labelled, flattened copy (see the module docstring)."""
+    """One labelled, flattened copy (see the module docstring).
+
+    ``atoms`` are the spec's atoms (the default labelling reads ``info["labels"]`` given as a
+    set of names through them).
+    """
     kwargs = dict(env_kwargs or {})
     if render_mode is not None:
         kwargs["render_mode"] = render_mode
+    labeller = Labeller(labelling, atoms)
     env = apply_wrappers(gym_make(env_id, kwargs), wrappers)
-    return FlatFloat(Labelled(env, Labeller(labelling), shield_simulate))
+    return FlatFloat(Labelled(env, labeller, shield_simulate), env_id)
 
 
 class FlatFloat(gymnasium.ObservationWrapper):  # type: ignore[type-arg]
-    """The observation as a flat ``float32`` vector (:func:`gymnasium.spaces.flatten`)."""
+    """The observation as a flat ``float32`` vector (:func:`gymnasium.spaces.flatten`).
 
-    def __init__(self, env: gymnasium.Env[Any, Any]) -> None:
+    As the outermost layer it also catches what the environment, a wrapper or the
+    labelling raises in ``step`` or ``reset``: the step returns a zero observation with the
+    one-line error in ``info[ERROR_KEY]`` (naming the layer that raised), which the core
+    raises. A subprocess copy that raised itself would leave its parent an ``EOFError``.
+    """
+
+    def __init__(self, env: gymnasium.Env[Any, Any], env_id: str = "") -> None:
         super().__init__(env)
+        self.env_id = env_id
+        self.failure: tuple[str, str] | None = None
         self.base_space = env.observation_space
         try:
             flat = spaces.flatten_space(self.base_space)
@@ -130,10 +177,57 @@ class FlatFloat(gymnasium.ObservationWrapper):  # type: ignore[type-arg]
         self.observation_space = spaces.Box(
             flat.low.astype(np.float32), flat.high.astype(np.float32), flat.shape, np.float32
         )
+        self.flat_shape: tuple[int, ...] = tuple(flat.shape)
 
     def observation(self, observation: Any) -> np.ndarray:
         """The flattened ``float32`` observation."""
         return np.asarray(spaces.flatten(self.base_space, observation), dtype=np.float32)
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        """One step, or the error of the layer that raised (in ``info[ERROR_KEY]``)."""
+        if self.failure is None:
+            try:
+                return super().step(action)
+            except Exception as exc:  # noqa: BLE001 - reported to the core, which raises
+                self.failure = self._fault(exc, "step")
+        zero = np.zeros(self.flat_shape, np.float32)
+        return zero, 0.0, False, False, {ERROR_KEY: self.failure, LABELS_KEY: {}}
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        """A reset, or the error of the layer that raised (in ``info[ERROR_KEY]``)."""
+        self.failure = None
+        try:
+            return super().reset(**kwargs)
+        except Exception as exc:  # noqa: BLE001 - reported to the core, which raises
+            self.failure = self._fault(exc, "reset")
+        return np.zeros(self.flat_shape, np.float32), {ERROR_KEY: self.failure}
+
+    def _fault(self, exc: Exception, stage: str) -> tuple[str, str]:
+        """``(error class, message)`` for ``exc``, naming the deepest layer that raised it."""
+        if isinstance(exc, LtlsafeError):
+            return type(exc).__name__, str(exc)
+        layers: list[Any] = []
+        layer: Any = self.env
+        layer = layer.env  # below Labelled: the user's chain
+        while True:
+            layers.append(layer)
+            if not isinstance(layer, gymnasium.Wrapper):
+                break
+            layer = layer.env
+        culprit: Any = None
+        tb = exc.__traceback__
+        while tb is not None:
+            owner = tb.tb_frame.f_locals.get("self")
+            if any(owner is candidate for candidate in layers):
+                culprit = owner
+            tb = tb.tb_next
+        who = getattr(culprit, SOURCE_ATTR, None) if culprit is not None else None
+        if who is None and isinstance(culprit, gymnasium.Wrapper):
+            cls = type(culprit)
+            who = f"wrapper {cls.__module__}:{cls.__qualname__} of env {self.env_id!r}"
+        who = who or f"env {self.env_id!r}"
+        error = hook_error(who, stage, exc)
+        return type(error).__name__, str(error)
 
 
 class Labelled(gymnasium.Wrapper):  # type: ignore[type-arg]
@@ -188,6 +282,14 @@ class Labelled(gymnasium.Wrapper):  # type: ignore[type-arg]
             rows = [self._simulate(self._action(c)) for c in cand]
         except LtlsafeError as exc:
             return (type(exc).__name__, str(exc))
+        except Exception as exc:  # noqa: BLE001 - the user's predict_labels or env step
+            what = (
+                "predict_labels"
+                if self.predictor == "own"
+                else f"a simulated step ({self.predictor})"
+            )
+            error = hook_error("shield", what, exc)
+            return (type(error).__name__, str(error))
         names = list(rows[0]) if rows else []
         return {name: np.asarray([row[name] for row in rows]) for name in names}
 
