@@ -16,7 +16,7 @@ import traceback
 from collections.abc import Sequence
 
 from ltlsafe import __version__
-from ltlsafe.errors import LtlsafeError
+from ltlsafe.errors import LtlsafeError, path_error
 
 # Order is the order of `ltlsafe --help`: the paper's pipeline, spec to report.
 COMMAND_MODULES = (
@@ -59,6 +59,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             # the frames of the user's code that raised, chained as the cause
             traceback.print_exception(exc, file=sys.stderr)
         print(f"ltlsafe {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        error = path_error(exc)  # a name too long for the file system, wherever it is used
+        if error is None:
+            raise
+        print(f"ltlsafe {args.command}: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"ltlsafe {args.command}: interrupted", file=sys.stderr)

@@ -45,6 +45,8 @@ def output_error(path: object, exc: OSError) -> OutputError:
 
     target = str(path)
     reason = exc.strerror or str(exc) or type(exc).__name__
+    if exc.errno == errno.ENAMETOOLONG:
+        reason = _too_long(target)
     if exc.errno in (errno.ENOTDIR, errno.EEXIST):
         parent = os.path.dirname(target)
         while parent and not os.path.lexists(parent):
@@ -56,3 +58,43 @@ def output_error(path: object, exc: OSError) -> OutputError:
     error = OutputError(f"cannot write {target!r}: {reason}")
     error.errno = exc.errno
     return error
+
+
+def path_error(exc: OSError) -> OutputError | None:
+    """The :class:`OutputError` for an ``OSError`` no user could fix but by another path (a
+    name too long for the file system), or ``None`` for any other error."""
+    import errno
+
+    if exc.errno != errno.ENAMETOOLONG:
+        return None
+    path = str(exc.filename) if exc.filename is not None else "the path"
+    error = OutputError(f"cannot use {path!r}: {_too_long(path)}")
+    error.errno = exc.errno
+    return error
+
+
+def _too_long(path: str) -> str:
+    """Which part of ``path`` is too long, and the limits (bytes, as the kernel counts)."""
+    import os
+
+    name_max, path_max = 255, 4096  # Linux's; pathconf says for this file system
+    folder = os.path.dirname(path) or "."
+    while folder and not os.path.isdir(folder):
+        folder = os.path.dirname(folder)
+    try:
+        name_max = os.pathconf(folder or ".", "PC_NAME_MAX")
+        path_max = os.pathconf(folder or ".", "PC_PATH_MAX")
+    except (OSError, ValueError):
+        pass
+    longest = max(path.split(os.sep), key=lambda part: len(os.fsencode(part)))
+    size = len(os.fsencode(longest))
+    if size > name_max:
+        shown = longest if len(longest) <= 40 else f"{longest[:20]}…{longest[-10:]}"
+        return (
+            f"the name {shown!r} has {size} bytes, more than the {name_max} a file or folder "
+            "name may have here; choose a shorter one"
+        )
+    return (
+        f"the path has {len(os.fsencode(path))} bytes, more than the {path_max} allowed here; "
+        "choose a shorter one"
+    )

@@ -124,9 +124,10 @@ def _train(args: argparse.Namespace) -> int:
         else Path("runs") / "single" / f"{config.env}-{config.mode}-s{config.seed}"
     )
     config.check_environment()  # fail on a bad spec/option before importing torch
-    from ltlsafe.train.run import train
+    from ltlsafe.train.run import sigterm_as_interrupt, train
 
-    result = train(config, out, force=args.force)
+    with sigterm_as_interrupt():
+        result = train(config, out, force=args.force)
     lam = f", final λ {result.final_lambda:.4g}" if result.final_lambda is not None else ""
     shield = (
         f", {result.interventions} shield interventions ({result.shield_failures} failures)"

@@ -17,7 +17,7 @@ import difflib
 import inspect
 import json
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,9 +28,14 @@ from ltlsafe.envs.profile import EnvProfile, get_profile
 from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.safety.constraint import MODES
 from ltlsafe.safety.lagrangian import DEFAULT_COST_LIMIT, DEFAULT_INITIAL, DEFAULT_LR
+from ltlsafe.train.limits import check_copies, check_rollout
 
 #: The largest seed numpy's global generator (and so SB3's ``set_random_seed``) accepts.
 MAX_SEED = 2**32 - 1
+#: Checks of fields a higher layer reads (``abstraction``, read by ``ltlsafe verify``):
+#: field → function(value) raising :class:`ConfigError`. That layer registers them on import
+#: (``ltlsafe.verify``), and :meth:`TrainConfig.check_environment` runs them before training.
+FIELD_CHECKS: dict[str, Callable[[Any], Any]] = {}
 
 
 @dataclass
@@ -259,6 +264,8 @@ class TrainConfig:
         for name in ("total_timesteps", "n_envs", "n_steps", "batch_size", "n_epochs"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name}: must be an integer >= 1, got {getattr(self, name)!r}")
+        check_copies("n_envs", self.n_envs)
+        check_rollout(self.n_envs, self.n_steps)
         if self.batch_size < 2:
             # PPO normalises advantages within a minibatch: one sample has no spread
             # (SB3 asserts batch_size > 1).
@@ -333,11 +340,23 @@ class TrainConfig:
         """Build the environment once and compile the spec; returns the environment's labels.
 
         Raises:
-            ConfigError: When the environment rejects an option, the spec does not parse, or
-                the spec names an atom the environment does not label.
+            ConfigError: When the environment rejects an option, the spec does not parse,
+                the spec names an atom the environment does not label, a field of
+                :data:`FIELD_CHECKS` is malformed, or the environment would draw every step
+                in a window (``render_mode: human``).
         """
         from ltlsafe.safety.constraint import compile_spec
 
+        for name, check in FIELD_CHECKS.items():
+            value = getattr(self, name)
+            if value not in ("", None):
+                check(value)
+        if self.env_kwargs.get("render_mode") == "human":
+            raise ConfigError(
+                "env_kwargs: render_mode 'human' draws every step of every copy in a window "
+                "(about 7 steps/s on FrozenLake): leave it out to train (the report draws "
+                "its own rgb_array frames)"
+            )
         core = make_core(self, num_envs=1)
         try:
             labels = tuple(core.label_names)
@@ -496,14 +515,25 @@ def _coerce(name: str, value: Any, type_text: str) -> Any:
         if base.startswith("list"):
             if not isinstance(value, (list, tuple)):
                 raise ValueError(value)
-            return [int(v) for v in value] if base == "list[int]" else list(value)
+            return [_whole(v) for v in value] if base == "list[int]" else list(value)
         if base.startswith("dict"):
             if not isinstance(value, Mapping):
                 raise ValueError(value)
             return dict(value)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{name}: expected {base}, got {value!r}") from exc
+        what = f"{base} (whole numbers)" if base == "list[int]" else base
+        raise ConfigError(f"{name}: expected {what}, got {value!r}") from exc
     return value
+
+
+def _whole(value: Any) -> int:
+    """An integer list item: ``64`` or ``64.0``, not ``1.7`` (``int`` would drop the .7)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise ValueError(value)
+    number = float(value) if isinstance(value, str) else value
+    if isinstance(number, float) and not number.is_integer():
+        raise ValueError(value)
+    return int(number)
 
 
 def _positive(name: str, value: float) -> None:

@@ -34,7 +34,13 @@ from ltlsafe.errors import ConfigError
 from ltlsafe.logic.monitor import Verdict
 from ltlsafe.rundir import MODEL, RunDir
 from ltlsafe.stats import describe_mean, describe_rate
-from ltlsafe.train.config import TrainConfig
+from ltlsafe.train.config import TrainConfig, make_core
+from ltlsafe.train.limits import (
+    BOOKKEEPING_COLUMNS,
+    MAX_COPIES,
+    check_copies,
+    check_recorded_episodes,
+)
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -48,6 +54,22 @@ MAX_EVAL_STEPS = 100_000
 def load_config(run_dir: str | os.PathLike[str]) -> TrainConfig:
     """The :class:`TrainConfig` saved in ``run_dir/config.json``."""
     return TrainConfig.from_dict(RunDir(run_dir).read_config())
+
+
+def trajectory_width(config: Any) -> tuple[int, int]:
+    """``(step limit, columns per row)`` of ``config``'s trajectories, from one copy."""
+    from ltlsafe.train.vec_env import sub_action_counts
+
+    core = make_core(config, num_envs=1)
+    try:
+        obs = int(getattr(core.single_observation_space, "shape", (1,))[0] or 1)
+        actions = len(sub_action_counts(core.single_action_space))
+        labels = len(getattr(core, "label_names", ()))
+        extras = len(getattr(core, "extra_names", ()))
+    finally:
+        if callable(getattr(core, "close", None)):
+            core.close()
+    return int(config.horizon), obs + actions + labels + extras + BOOKKEEPING_COLUMNS
 
 
 class RandomPolicy:
@@ -97,6 +119,8 @@ def evaluate(
     policy = "random" if random_policy else policy
     run = RunDir(run_dir, policy)
     config = load_config(run_dir)
+    check_recorded_episodes("episodes", episodes, *trajectory_width(config), most=MAX_COPIES)
+    check_copies("episodes", episodes, " (the episodes run at once, one copy each)")
     seed = config.seed + EVAL_SEED_OFFSET if seed is None else int(seed)
     seed_everything(seed)
     venv = build_venv(config, num_envs=episodes, seed=seed)

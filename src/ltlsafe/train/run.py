@@ -209,7 +209,25 @@ def make_ppo(config: TrainConfig, venv: Any, tensorboard_log: str | None = None)
     from stable_baselines3 import PPO
 
     policy, policy_kwargs = policy_spec(config)
-    return PPO(
+    try:
+        return _ppo(PPO, config, venv, policy, policy_kwargs, tensorboard_log)
+    except (TypeError, ValueError) as exc:  # the policy class refused its keyword arguments
+        field = "policy_kwargs" if config.policy_kwargs else "policy"
+        raise ConfigError(
+            f"{field}: the policy {config.resolved_policy} refused "
+            f"{dict(config.policy_kwargs) or 'its arguments'}: {exc}"
+        ) from exc
+
+
+def _ppo(
+    ppo: Any,
+    config: TrainConfig,
+    venv: Any,
+    policy: Any,
+    policy_kwargs: dict[str, Any],
+    tensorboard_log: str | None,
+) -> Any:
+    return ppo(
         policy,
         venv,
         learning_rate=config.learning_rate,
@@ -290,6 +308,29 @@ def check_checkpoints(
         folders.add(Path(point.run_dir).resolve())
     if len(folders) != len(checkpoints) + 1:
         raise ConfigError("checkpoints: two checkpoints share a run directory")
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Inside, SIGTERM (``kill``, a scheduler's stop) raises ``KeyboardInterrupt`` as Ctrl-C
+    does, so :func:`train` removes the unfinished run (its default would end the process on
+    the spot and leave config.json and progress.csv without a model, which the next
+    ``train`` into that folder refuses). Only in the main thread; elsewhere a no-op."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def train(

@@ -7,10 +7,30 @@ cheap.
 
 from __future__ import annotations
 
+from ltlsafe.train.config import FIELD_CHECKS
+
 # `from ... import check` rebinds the name `check` to the function, overriding the
 # submodule attribute `ltlsafe.verify.check` that importing the submodule sets.
 from ltlsafe.verify.check import available_backends, check
 from ltlsafe.verify.dtmc import DTMC, DTMCError
 from ltlsafe.verify.properties import PropertyError, parse_property
+
+
+def _check_abstraction_field(text: str) -> None:
+    """A training config's ``abstraction``, checked before training (the form, or that the
+    ``module:function`` loads), not only when ``ltlsafe verify`` reads it."""
+    from ltlsafe.errors import ConfigError
+    from ltlsafe.verify.abstraction import parse_abstraction
+
+    try:
+        parse_abstraction(str(text))
+    except ConfigError as exc:
+        message = str(exc)
+        raise ConfigError(
+            message if message.startswith("abstraction") else f"abstraction: {message}"
+        ) from exc
+
+
+FIELD_CHECKS.setdefault("abstraction", _check_abstraction_field)
 
 __all__ = ["DTMC", "DTMCError", "PropertyError", "available_backends", "check", "parse_property"]

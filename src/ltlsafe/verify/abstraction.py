@@ -353,11 +353,7 @@ class Abstraction:
                     x = np.round(x, self.decimals)
                 elif self.kind == "grid":
                     assert self.cell is not None
-                    cells = np.floor(x.astype(np.float64) / self.cell)
-                    small = cells.size == 0 or (
-                        np.abs(cells).max() < 2**31 - 1 if np.isfinite(cells).all() else False
-                    )
-                    x = cells.astype(np.int32 if small else np.int64)
+                    x = self._grid_cells(c, x)
                 out[c] = x
             if self.with_action:
                 for c in groups.actions:
@@ -379,6 +375,28 @@ class Abstraction:
                 "columns for 'labels')"
             )
         return out
+
+    def _grid_cells(self, column: str, x: np.ndarray) -> np.ndarray:
+        """The grid cell index of each value: integers, or, for cells too small for an
+        integer index, the exact ``floor`` values as floats (no two values merge)."""
+        assert self.cell is not None  # set by the parser
+        with np.errstate(over="ignore", invalid="ignore"):
+            cells = np.floor(x.astype(np.float64) / self.cell)
+        if cells.size == 0:
+            return cells.astype(np.int32)
+        if not np.isfinite(cells).all():
+            finite = np.isfinite(x)
+            what = "is NaN or infinite" if not finite.all() else "exceeds the float range"
+            raise ConfigError(
+                f"abstraction {self.name!r}: a value of {column} {what} in cells of "
+                f"{self.cell:g} (the cell index has no finite value); use a larger CELL"
+            )
+        largest = np.abs(cells).max()
+        if largest < 2**31 - 1:
+            return cells.astype(np.int32)
+        if largest < 2**62:
+            return cells.astype(np.int64)
+        return cells  # beyond int64: the float floor values themselves key without overflow
 
     def _label_columns(self, df: pd.DataFrame, labels: tuple[str, ...]) -> list[str]:
         boolean = [c for c in labels if df[c].dtype.kind == "b"]
@@ -472,6 +490,11 @@ def parse_abstraction(
     return _parse_one(text, atoms)
 
 
+#: The largest observation index ``@DIMS`` may name (a typo of a huge range is refused
+#: before it becomes a list of that many indices).
+MAX_DIMENSION = 1_000_000
+
+
 def _parse_dims(text: str, dims_text: str) -> tuple[int, ...]:
     """``0,1,4-6`` → ``(0, 1, 4, 5, 6)`` (first appearance order, no repeats)."""
     out: list[int] = []
@@ -482,8 +505,13 @@ def _parse_dims(text: str, dims_text: str) -> tuple[int, ...]:
                 f"abstraction {text!r}: @DIMS must be comma-separated observation indices or "
                 f"ranges (e.g. @0,1,2 or @0-5), got {dims_text!r}"
             )
-        low = int(match.group(1))
-        out += range(low, int(match.group(2) or low) + 1)
+        low, high = int(match.group(1)), int(match.group(2) or match.group(1))
+        if high > MAX_DIMENSION:
+            raise ConfigError(
+                f"abstraction {text!r}: observation dimension {high} is beyond the largest "
+                f"index allowed, {MAX_DIMENSION:,} (an observation has fewer dimensions)"
+            )
+        out += range(low, high + 1)
     return tuple(dict.fromkeys(out))
 
 
@@ -506,7 +534,7 @@ def _parse_one(text: str, atoms: Sequence[str] | None) -> Abstraction:
         return Abstraction(name=text, kind="round", decimals=int(body), with_action=with_action)
     if text.startswith("grid:"):
         body, with_action = _parse_suffix(text[len("grid:") :])
-        cell_text, _, dims_text = body.partition("@")
+        cell_text, at, dims_text = body.partition("@")
         try:
             cell = float(cell_text)
         except ValueError:
@@ -515,6 +543,11 @@ def _parse_one(text: str, atoms: Sequence[str] | None) -> Abstraction:
             raise ConfigError(
                 f"abstraction {text!r}: grid:CELL needs a positive cell size, got "
                 f"{cell_text!r}; allowed forms: {ABSTRACTION_FORMS}"
+            )
+        if at and not dims_text.strip():
+            raise ConfigError(
+                f"abstraction {text!r}: '@' needs the observation dimensions after it "
+                "(e.g. grid:1@0,1 or grid:1@0-5), or leave out '@' for every dimension"
             )
         dims = _parse_dims(text, dims_text) if dims_text else None
         return Abstraction(name=text, kind="grid", cell=cell, dims=dims, with_action=with_action)

@@ -87,6 +87,10 @@ def register(subparsers: Any) -> None:
     register_optimal(subparsers)
 
 
+#: The defaults of --epsilon and --delta.
+EPSILON, DELTA = 0.01, 0.05
+
+
 def _add_fresh_arguments(p: argparse.ArgumentParser) -> None:
     """The options that run fresh episodes of the policy: --validate and --smc."""
     p.add_argument(
@@ -104,8 +108,12 @@ def _add_fresh_arguments(p: argparse.ArgumentParser) -> None:
         help="statistical model checking: estimate every property on fresh episodes with an "
         "(epsilon, delta) guarantee (Okamoto bound), and run --smc-test queries (SPRT)",
     )
-    p.add_argument("--epsilon", type=float, default=0.01, help="SMC half-width (default 0.01)")
-    p.add_argument("--delta", type=float, default=0.05, help="SMC error probability (0.05)")
+    p.add_argument(
+        "--epsilon", type=float, default=None, help=f"SMC half-width (default {EPSILON})"
+    )
+    p.add_argument(
+        "--delta", type=float, default=None, help=f"SMC error probability (default {DELTA})"
+    )
     p.add_argument(
         "--smc-test",
         action="append",
@@ -129,13 +137,26 @@ def _handle(args: argparse.Namespace) -> int:
 
     if args.validate < 0:
         raise ConfigError(f"--validate: needs a number of episodes >= 0, got {args.validate}")
-    if args.smc_test and not args.smc:
-        raise ConfigError("--smc-test needs --smc")
+    given = {
+        "--smc-test": bool(args.smc_test),
+        "--epsilon": args.epsilon is not None,
+        "--delta": args.delta is not None,
+        "--indifference": args.indifference is not None,
+    }
+    for option, used in given.items():
+        if used and not args.smc:
+            raise ConfigError(f"{option} needs --smc (it sets statistical model checking)")
     smc = None
     if args.smc:  # checked here, before any chain is built
-        smc = SmcOptions(
-            args.epsilon, args.delta, tuple(args.smc_test), args.smc_seed, args.indifference
-        )
+        epsilon = EPSILON if args.epsilon is None else args.epsilon
+        delta = DELTA if args.delta is None else args.delta
+        smc = SmcOptions(epsilon, delta, tuple(args.smc_test), args.smc_seed, args.indifference)
+    if args.validate:
+        from ltlsafe.train.evaluate import load_config, trajectory_width
+        from ltlsafe.train.limits import check_recorded_episodes
+
+        config = load_config(args.run)
+        check_recorded_episodes("--validate", args.validate, *trajectory_width(config))
     result = verify_run(
         args.run,
         abstraction=args.abstraction,
