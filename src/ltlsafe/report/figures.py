@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +25,7 @@ import numpy as np
 import pandas as pd
 
 from ltlsafe.atomic import atomic_path
+from ltlsafe.report.figure_types import Figure, guarded
 from ltlsafe.report.results import episode_rewards
 from ltlsafe.report.tables import WITH, WITHOUT, _group, configs, fmt, modes, reward_stats, stat
 
@@ -42,23 +41,6 @@ _MODE_LABELS = {
     "lagrangian": "lagrangian",
     "shield": "shield",
 }
-
-
-@dataclass(frozen=True)
-class Figure:
-    """A figure file and its caption.
-
-    Attributes:
-        name: Short identifier.
-        path: The file.
-        title: Title for the report.
-        caption: Two sentences: what it shows, what the data say.
-    """
-
-    name: str
-    path: Path
-    title: str
-    caption: str
 
 
 def _plt() -> Any:
@@ -317,7 +299,6 @@ def heatmaps(df: pd.DataFrame, experiment: str, out: Path) -> list[Figure]:
     return figures
 
 
-_GIF_STRIDE = 3
 _X_COLUMNS = ("timesteps", "total_timesteps", "time/total_timesteps", "step", "steps")
 _Y_COLUMNS = (
     "ep_rew_mean",
@@ -454,104 +435,6 @@ def pareto(table: pd.DataFrame, best: dict[str, Any], out: Path) -> Figure | Non
     )
 
 
-def environment_media(
-    experiment: str, sweep_dir: Path, out: Path, best: dict[str, Any]
-) -> list[Figure]:
-    """``environment.png`` (the start state) and ``episode.gif`` (one episode of the picked
-    model, or of a random policy when there is no model). Returns what could be drawn."""
-    from ltlsafe.envs.profile import find_profile
-
-    config = _run_config(best, sweep_dir)
-    profile = find_profile(str(config.get("env") or experiment))
-    if profile is None:
-        return []
-    figures: list[Figure] = []
-    try:
-        # The environment as its runs saw it (a Gymnasium one: wrapped and flattened).
-        env = profile.make_env(profile.core_options(config), render_mode="rgb_array")
-        obs, _ = env.reset(seed=0)
-        first = np.asarray(env.render())
-    except Exception:  # the environment cannot render here: leave the pictures out
-        return figures
-    _write_image(out / "environment.png", [first])
-    figures.append(
-        Figure(
-            "environment",
-            out / "environment.png",
-            "The environment",
-            f"The {experiment} environment at the start of an evaluation episode (seed 0). "
-            "It is drawn by the environment's own renderer, the same one `render_mode='rgb_array'` uses.",
-        )
-    )
-    policy, source = _policy(best, config, env)
-    frames = [first]
-    steps = 0
-    done = finished = False
-    while not done and steps < 200:
-        action = policy(obs)
-        obs, _, terminated, truncated, _ = env.step(action)
-        done = bool(terminated or truncated)
-        finished = bool(terminated)
-        steps += 1
-        # Every third step (and the last): drawing and GIF-encoding each frame costs more
-        # than the rest of the report, and 3 steps per frame still reads as motion.
-        if steps % _GIF_STRIDE == 0 or done or steps == 200:
-            frames.append(np.asarray(env.render()))
-    env.close()
-    _write_image(out / "episode.gif", frames)
-    figures.append(
-        Figure(
-            "episode",
-            out / "episode.gif",
-            "An episode",
-            f"One evaluation episode of {source}, {steps} steps, as an animated GIF. "
-            f"It {'completed the task' if finished else 'was cut by the step limit before completing the task'}.",
-        )
-    )
-    return figures
-
-
-def _run_config(best: dict[str, Any], sweep_dir: Path) -> dict[str, Any]:
-    import json
-
-    from ltlsafe.errors import ConfigError
-    from ltlsafe.rundir import check_run_id
-
-    chosen = best.get("best") or {}
-    try:
-        path = sweep_dir / "runs" / check_run_id(chosen.get("run_id")) / "config.json"
-        data = json.loads(path.read_text(encoding="utf-8"))
-        return data if isinstance(data, dict) else {}
-    except (OSError, ValueError, ConfigError):
-        return {}
-
-
-def _policy(best: dict[str, Any], config: dict[str, Any], env: Any) -> tuple[Any, str]:
-    chosen = best.get("best") or {}
-    model_path = Path(str(chosen.get("model", "")))
-    if chosen and model_path.is_file() and not config.get("product_obs"):
-        try:
-            from ltlsafe.train.evaluate import ModelActor
-            from ltlsafe.train.model_io import load_model
-
-            actor = ModelActor(load_model(model_path, env=env), deterministic=True)
-            return actor, f"the selected model {chosen['run_id']}"
-        except Exception:
-            pass
-    space = env.action_space
-    space.seed(0)  # the same GIF every time
-    return (lambda o: space.sample()), "a random policy (no trained model to show)"
-
-
-def _write_image(path: Path, frames: Sequence[np.ndarray]) -> None:
-    from ltlsafe.pictures import write_gif, write_png
-
-    if path.suffix == ".gif" and len(frames) > 1:
-        write_gif(path, frames, fps=1000 / 120)
-    else:
-        write_png(path, frames[0])
-
-
 def build_figures(
     df: pd.DataFrame,
     experiment: str,
@@ -568,17 +451,19 @@ def build_figures(
     (steps vs collisions, the bubble chart, the heatmaps): the environment picture and GIF,
     reward per episode, learning curves and the Pareto front remain.
     """
+    from ltlsafe.report.media import environment_media
+
     root = Path(sweep_dir)
     out = root / "figures"
     out.mkdir(parents=True, exist_ok=True)
     figures: list[Figure | None] = []
     if media:
-        figures += environment_media(experiment, root, out, best)
-    figures.append(reward_episodes(df, root, out))
+        figures += guarded("environment", environment_media, experiment, root, out, best)
+    figures += guarded("reward_episodes", reward_episodes, df, root, out)
     if paper:
-        figures.append(steps_collisions(df, experiment, out))
-        figures.append(bubble(df, experiment, out))
-        figures += heatmaps(df, experiment, out)
-    figures.append(learning_curves(df, root, out))
-    figures.append(pareto(selection_table, best, out))
+        figures += guarded("steps_collisions", steps_collisions, df, experiment, out)
+        figures += guarded("bubble", bubble, df, experiment, out)
+        figures += guarded("heatmaps", heatmaps, df, experiment, out)
+    figures += guarded("learning_curves", learning_curves, df, root, out)
+    figures += guarded("pareto", pareto, selection_table, best, out)
     return [f for f in figures if f is not None]

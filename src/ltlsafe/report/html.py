@@ -120,7 +120,7 @@ def build_report(
         "claims": root / "claims.json",
         "report": root / "report.html",
     }
-    files.update({f"figure:{f.name}": f.path for f in figures})
+    files.update({f"figure:{f.name}": f.path for f in figures if not f.error})
     return files
 
 
@@ -262,6 +262,12 @@ def _verification_html(note: str, tables: list[Table]) -> list[str]:
 
 
 def _figure_html(figure: Figure) -> str:
+    if figure.error:  # drawn in no file: say so where it would be
+        return (
+            f"<figure id='fig-{html.escape(figure.name)}'><h3>{html.escape(figure.title)}</h3>"
+            f"<p class='note'>This figure could not be drawn: {html.escape(figure.error)}</p>"
+            "</figure>"
+        )
     mime = "image/gif" if figure.path.suffix == ".gif" else "image/png"
     data = base64.b64encode(figure.path.read_bytes()).decode("ascii")
     return (
