@@ -22,11 +22,12 @@ docs/report.md:
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ltlsafe.atomic import json_number
+from ltlsafe.errors import ConfigError
 from ltlsafe.experiments.grid import Cell
 
 if TYPE_CHECKING:
@@ -117,6 +118,45 @@ def run_verify(run_dir: Path, settings: Mapping[str, Any]) -> VerifyReport:
         induced=bool(settings.get("induced", False)),
         validate=int(settings.get("validate", 0) or 0),
     )
+
+
+def check_cells(cells: Sequence[Cell]) -> None:
+    """Check what each cell reads only after its training, before any cell trains: the
+    ``verify`` settings (``backends``, ``abstraction``, ``validate``) and the training
+    config's own ``abstraction``.
+
+    Raises:
+        ConfigError: The first malformed value, naming the cell and the field.
+    """
+    from ltlsafe.verify import check_abstraction_field
+    from ltlsafe.verify.pipeline import resolve_backends
+
+    checked: set[str] = set()
+    for cell in cells:
+        settings = cell.verify
+        texts = [
+            str(settings.get("abstraction") or ""),
+            str(cell.config().get("abstraction") or ""),
+        ]
+        key = repr((settings, texts))
+        if key in checked:
+            continue
+        checked.add(key)
+        try:
+            if settings.get("enabled", True):
+                backends = settings.get("backends", ["storm", "builtin"])
+                names = backends if isinstance(backends, (list, tuple)) else [backends]
+                resolve_backends([str(b) for b in names])
+                validate = settings.get("validate", 0) or 0
+                if isinstance(validate, bool) or not isinstance(validate, int) or validate < 0:
+                    raise ConfigError(
+                        f"validate: must be a number of episodes >= 0, got {validate!r}"
+                    )
+            for text in texts:
+                if text:
+                    check_abstraction_field(text)
+        except ConfigError as exc:
+            raise ConfigError(f"cell {cell.run_id!r}: verify: {exc}") from exc
 
 
 def flatten_summary(summary: Mapping[str, Any]) -> dict[str, Any]:

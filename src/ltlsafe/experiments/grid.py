@@ -238,7 +238,7 @@ def expand(data: Mapping[str, Any], *, quick: bool = False) -> SweepSpec:
         raise ConfigError("sweep config field 'grid' must be a non-empty list of blocks")
 
     cells: list[Cell] = []
-    seen: dict[str, str] = {}
+    seen: dict[str, tuple[str, dict[str, Any]]] = {}
     for index, block in enumerate(blocks):
         block_name, combos = _expand_block(block, index)
         nominal_combos: list[dict[str, Any]] = [{} for _ in combos]
@@ -254,11 +254,8 @@ def expand(data: Mapping[str, Any], *, quick: bool = False) -> SweepSpec:
                 overrides = {**combo, "seed": seed}
                 run_id = make_run_id(overrides)
                 if run_id in seen:
-                    raise ConfigError(
-                        f"grid cell {run_id!r} appears twice (blocks {seen[run_id]!r} and "
-                        f"{block_name!r}); give the blocks different values"
-                    )
-                seen[run_id] = block_name
+                    raise _twice(run_id, *seen[run_id], block_name, overrides)
+                seen[run_id] = (block_name, overrides)
                 cells.append(
                     Cell(
                         run_id=run_id,
@@ -279,6 +276,25 @@ def expand(data: Mapping[str, Any], *, quick: bool = False) -> SweepSpec:
         description=str(spec.get("description") or ""),
         quick=quick,
         chain=chain,
+    )
+
+
+def _twice(
+    run_id: str, block: str, first: Mapping[str, Any], again: str, second: Mapping[str, Any]
+) -> ConfigError:
+    """The error for two cells with one run id: which values print alike, or which blocks
+    repeat a cell."""
+    differ = [k for k in sorted({*first, *second}) if first.get(k) != second.get(k)]
+    if differ:
+        values = "; ".join(f"{k}: {first.get(k)!r} and {second.get(k)!r}" for k in differ)
+        where = f"block {block!r}" if block == again else f"blocks {block!r} and {again!r}"
+        return ConfigError(
+            f"grid cell {run_id!r} appears twice in {where}: {values} give the same run id "
+            "(numbers are written with 6 significant digits); give values that differ there"
+        )
+    return ConfigError(
+        f"grid cell {run_id!r} appears twice (blocks {block!r} and {again!r}); give the "
+        "blocks different values"
     )
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from ltlsafe.atomic import write_json
 from ltlsafe.errors import ConfigError
-from ltlsafe.experiments.grid import load_sweep
+from ltlsafe.experiments.grid import SweepSpec, load_sweep
 from ltlsafe.experiments.sweep import DEFAULT_CELL_FN, run_sweep
 
 EXPERIMENTS = ("serving", "nuclear")
@@ -114,6 +114,7 @@ def reproduce(
 
     path = Path(config) if config else config_path(experiment)
     spec = load_sweep(path, quick=quick)
+    _check_environment(experiment, path, spec)
     out_dir = Path(out) if out else Path("runs") / (experiment + ("-quick" if quick else ""))
     started = time.perf_counter()
     summary = run_sweep(
@@ -166,6 +167,23 @@ def reproduce(
         report_s=report_s,
         files=files,
     )
+
+
+def _check_environment(experiment: str, path: Path, spec: SweepSpec) -> None:
+    """Refuse a sweep file whose cells train another environment than ``experiment``'s
+    (``reproduce serving --config configs/nuclear.yaml`` would run and report nuclear)."""
+    from ltlsafe.envs.profile import get_profile
+    from ltlsafe.train.config import TrainConfig
+
+    wanted = get_profile(experiment).name
+    for cell in spec.cells:
+        env = str(cell.config().get("env") or TrainConfig.env)
+        if get_profile(env).name != wanted:
+            raise ConfigError(
+                f"--config: {str(path)!r} trains env {env!r} (cell {cell.run_id!r}), not "
+                f"{experiment!r}: run `ltlsafe reproduce` with the experiment of that file, "
+                f"or give a sweep file of {experiment!r}"
+            )
 
 
 def validate_selected(sweep_dir: str | os.PathLike[str]) -> str | None:

@@ -40,6 +40,7 @@ from pathlib import Path
 
 from ltlsafe.atomic import write_json
 from ltlsafe.errors import ConfigError, OutputError, output_error
+from ltlsafe.experiments.cell import check_cells
 from ltlsafe.experiments.chain import CHAIN_CELL_FN, plan_tasks
 from ltlsafe.experiments.grid import Cell, SweepSpec
 from ltlsafe.experiments.lock import SweepLock
@@ -131,6 +132,7 @@ def run_sweep(
     if cell_timeout is not None and not (math.isfinite(cell_timeout) and cell_timeout > 0):
         raise ConfigError(f"--cell-timeout must be a number of seconds > 0, got {cell_timeout}")
     resolve_cell_fn(cell_fn)  # fail before starting workers
+    check_cells(spec.cells)  # what a cell reads after training, checked before any trains
     out = Path(out_dir)
     runs = out / "runs"
     try:

@@ -16,9 +16,13 @@ from ltlsafe.verify.dtmc import DTMC, DTMCError
 from ltlsafe.verify.properties import PropertyError, parse_property
 
 
-def _check_abstraction_field(text: str) -> None:
-    """A training config's ``abstraction``, checked before training (the form, or that the
-    ``module:function`` loads), not only when ``ltlsafe verify`` reads it."""
+def check_abstraction_field(text: str) -> None:
+    """Check an ``abstraction`` (a form, or a ``module:function`` that loads) before any
+    training reads it, not only when ``ltlsafe verify`` does.
+
+    Raises:
+        ConfigError: It does not parse or load; the message starts with ``abstraction``.
+    """
     from ltlsafe.errors import ConfigError
     from ltlsafe.verify.abstraction import parse_abstraction
 
@@ -31,6 +35,6 @@ def _check_abstraction_field(text: str) -> None:
         ) from exc
 
 
-FIELD_CHECKS.setdefault("abstraction", _check_abstraction_field)
+FIELD_CHECKS.setdefault("abstraction", check_abstraction_field)
 
 __all__ = ["DTMC", "DTMCError", "PropertyError", "available_backends", "check", "parse_property"]

@@ -285,13 +285,17 @@ def _assemble(
     def cat(name: str) -> np.ndarray:
         return np.concatenate([p[name] for p in parts])[order]
 
+    prob = cat("prob")
     nxt = np.searchsorted(sorted_keys, cat("nxt")).astype(np.int32)
+    # An outcome of probability 0 (a move that always fails) leads to a state exploration
+    # never reached: its key is in no row, and searchsorted may point past the end.
+    nxt[prob <= 0] = 0
     initial = np.zeros(len(keys))
     np.add.at(initial, np.searchsorted(sorted_keys, init_keys), np.asarray(init_probs, float))
     states = np.concatenate([m[1] for m in meta])[order]
     mdp = ExplicitMDP(
         nxt=nxt,
-        prob=cat("prob"),
+        prob=prob,
         reward=cat("reward"),
         cost=cat("cost"),
         quantities={name: cat(f"q:{name}") for name in explorer.columns},
