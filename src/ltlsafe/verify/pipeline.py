@@ -249,13 +249,27 @@ def _smc(facts: _RunFacts, checked: Mapping[str, str], options: SmcOptions) -> d
 
 
 # ---------------------------------------------------------------------- the run's facts
+def _check_policy_name(policy: str, profile: EnvProfile) -> None:
+    """Refuse ``--policy NAME`` that no evaluation of this environment can have run."""
+    known = ["model", "random", *profile.reference_policies]
+    if policy not in known:
+        raise ConfigError(
+            f"--policy: environment {profile.name!r} has no policy {policy!r} to evaluate; "
+            f"its evaluations are by: {', '.join(known)}"
+        )
+
+
 def _read_run(run: RunDir) -> _RunFacts:
     from ltlsafe.rundir.trajectories import read_trajectories
 
     config = run.read_config()
-    df, metadata = read_trajectories(run.require_trajectories())
-    env = str(config.get("env") or metadata.get("env_id") or "")
+    env = str(config.get("env") or "")
     profile = find_profile(env)
+    if not run.trajectories.is_file() and profile is not None:
+        _check_policy_name(run.policy, profile)  # before a hint to run an impossible evaluate
+    df, metadata = read_trajectories(run.require_trajectories())
+    env = env or str(metadata.get("env_id") or "")
+    profile = profile or find_profile(env)
     spec = metadata.get("spec") or config.get("spec") or (profile.default_spec if profile else "")
     options = profile.core_options(config) if profile else config.get("env_options") or {}
     fallback = int(options.get("max_steps", options.get("step_limit", 200)))

@@ -457,7 +457,7 @@ def _read_srew(path: Path, n: int) -> tuple[str, np.ndarray]:
     fast = _fast_table(path, first[0][0], (np.int64, np.float64)) if nz else None
     if fast is not None and fast[0].size == nz and fast[0].min() >= 0 and fast[0].max() < n:
         values[fast[0]] = fast[1]
-        return name, values
+        return name, _checked_rewards(path, values)
     lines = _data_lines(path)
     body = lines[1:]
     if len(body) != nz:
@@ -473,4 +473,18 @@ def _read_srew(path: Path, n: int) -> tuple[str, np.ndarray]:
         if not 0 <= state < n:
             raise DTMCError(f"{path}:{lineno}: state {state} out of range 0..{n - 1}")
         values[state] = value
-    return name, values
+    return name, _checked_rewards(path, values)
+
+
+def _checked_rewards(path: Path, values: np.ndarray) -> np.ndarray:
+    """``values``, or a :class:`DTMCError` naming the ``.srew`` file and the first bad state
+    (a negative reward used to be reported against the ``.tra`` file)."""
+    bad = np.flatnonzero(~np.isfinite(values) | (values < 0))
+    if bad.size:
+        state = int(bad[0])
+        raise DTMCError(
+            f"{path}: state {state} has reward {values[state]:g}; state rewards must be finite "
+            f"and >= 0 (Storm's and PRISM's expected-reward checks need them so; "
+            f"{bad.size} state(s) break this)"
+        )
+    return values
