@@ -39,3 +39,16 @@ def test_a_cell_too_small_for_a_float_is_refused() -> None:
     df[obs[0]] = 1e30
     with pytest.raises(ConfigError, match="exceeds the float range.*use a larger CELL"):
         parse_abstraction("grid:1e-300").keys(df)
+
+
+def _raises(df):
+    raise ZeroDivisionError("my key function divided by zero")
+
+
+def test_a_key_function_that_raises_is_named_with_its_exception() -> None:
+    df = synthetic_random_walk(2, seed=1)
+    with pytest.raises(
+        ConfigError, match="failed on these trajectories: ZeroDivisionError: my key"
+    ) as info:
+        parse_abstraction(_raises).keys(df)
+    assert isinstance(info.value.__cause__, ZeroDivisionError)  # LTLSAFE_DEBUG shows it

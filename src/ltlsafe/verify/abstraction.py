@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from ltlsafe.errors import ConfigError
+from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.rundir.trajectories import episode_starts, trajectory_columns
 
 #: A user abstraction: the trajectory table → one integer key per row.
@@ -426,11 +426,15 @@ class Abstraction:
             assert self.function is not None
             try:
                 raw = np.asarray(self.function(df))
-            except (KeyError, ValueError, TypeError, AttributeError, IndexError) as exc:
+            except LtlsafeError:
+                raise
+            except Exception as exc:  # the user's function: any exception is its own fault
+                from ltlsafe.envs.generic.hooks import describe_exception
+
                 raise ConfigError(
                     f"abstraction {self.name!r} failed on these trajectories: "
-                    f"{type(exc).__name__}: {exc}"
-                ) from None
+                    f"{describe_exception(exc)}"
+                ) from exc
             if raw.shape != (len(df),):
                 raise ConfigError(
                     f"abstraction {self.name!r} returned shape {raw.shape}; expected one key per "
