@@ -180,7 +180,7 @@ class GymCore:
         obs, info = self.venv.env_method("reset", seed=seed, indices=[i])[0]
         if ERROR_KEY in info:
             _raise_remote(info[ERROR_KEY])
-        self._check_finite(i, np.asarray(obs), "the first observation", "reset")
+        self._check_finite(np.asarray(obs)[None], "the first observation", "reset", i)
         self._obs[i] = obs
         self._t[i] = 0
 
@@ -228,13 +228,14 @@ class GymCore:
                 reset_info = self.venv.reset_infos[i] or {}
                 if ERROR_KEY in reset_info:  # the autoreset SB3 made after the episode
                     _raise_remote(reset_info[ERROR_KEY])
-            self._check_finite(i, out[i], "an observation", "step")
-            self._check_finite(i, np.asarray(reward[i]), "a reward", "step")
+        rewards = np.asarray(reward, np.float64)
+        self._check_finite(out, "an observation", "step")
+        self._check_finite(rewards, "a reward", "step")
         dones = np.asarray(dones, dtype=bool)
         self._autoreset = dones.copy()
         self._obs = out.copy()
         terminated = dones & ~truncated
-        return out, np.asarray(reward, np.float64), terminated, truncated, labels, {}
+        return out, rewards, terminated, truncated, labels, {}
 
     def _store_labels(
         self, i: int, step_labels: Mapping[str, Any], labels: dict[str, np.ndarray]
@@ -254,10 +255,13 @@ class GymCore:
                 )
             column[i] = value
 
-    def _check_finite(self, i: int, values: np.ndarray, what: str, stage: str) -> None:
-        """Refuse NaN or infinite observations and rewards, naming the environment and step."""
-        if np.isfinite(values).all():
+    def _check_finite(self, values: np.ndarray, what: str, stage: str, first: int = 0) -> None:
+        """Refuse NaN or infinite observations or rewards (row ``r`` is copy ``first + r``),
+        naming the environment, the copy and the step."""
+        finite = np.isfinite(values)
+        if finite.all():
             return
+        i = first + int(np.flatnonzero(~finite.reshape(len(values), -1).all(axis=1))[0])
         step = "its reset" if stage == "reset" else f"step {int(self._t[i])} of its episode"
         raise ConfigError(
             f"env: {self.options.env_id!r} returned {what} with NaN or infinite values "
