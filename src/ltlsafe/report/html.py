@@ -138,7 +138,7 @@ def _build_report(
         "claims": root / "claims.json",
         "report": root / "report.html",
     }
-    files.update({f"figure:{f.name}": f.path for f in figures})
+    files.update({f"figure:{f.name}": f.path for f in figures if not f.error})
     return files
 
 
@@ -207,9 +207,11 @@ def _environment() -> jinja2.Environment:
 
 
 def _figure_context(figure: Figure) -> dict[str, str]:
+    out = {"name": figure.name, "title": figure.title, "error": figure.error or ""}
+    if figure.error:  # drawn in no file: the page says so where it would be
+        return out
     return {
-        "name": figure.name,
-        "title": figure.title,
+        **out,
         "caption": figure.caption,
         "file": figure.path.name,
         "mime": "image/gif" if figure.path.suffix == ".gif" else "image/png",

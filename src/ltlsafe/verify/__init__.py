@@ -7,10 +7,34 @@ cheap.
 
 from __future__ import annotations
 
+from ltlsafe.config import FIELD_CHECKS
+
 # `from ... import check` rebinds the name `check` to the function, overriding the
 # submodule attribute `ltlsafe.verify.check` that importing the submodule sets.
 from ltlsafe.verify.check import available_backends, check
 from ltlsafe.verify.model.dtmc import DTMC, DTMCError
 from ltlsafe.verify.properties.parser import PropertyError, parse_property
+
+
+def check_abstraction_field(text: str) -> None:
+    """Check an ``abstraction`` (a form, or a ``module:function`` that loads) before any
+    training reads it, not only when ``ltlsafe verify`` does.
+
+    Raises:
+        ConfigError: It does not parse or load; the message starts with ``abstraction``.
+    """
+    from ltlsafe.errors import ConfigError
+    from ltlsafe.verify.build.abstraction import parse_abstraction
+
+    try:
+        parse_abstraction(str(text))
+    except ConfigError as exc:
+        message = str(exc)
+        raise ConfigError(
+            message if message.startswith("abstraction") else f"abstraction: {message}"
+        ) from exc
+
+
+FIELD_CHECKS.setdefault("abstraction", check_abstraction_field)
 
 __all__ = ["DTMC", "DTMCError", "PropertyError", "available_backends", "check", "parse_property"]
