@@ -50,6 +50,7 @@ from typing import Protocol
 
 from ltlsafe.atomic import write_json
 from ltlsafe.errors import ConfigError, OutputError, output_error
+from ltlsafe.experiments.cell import check_cells
 from ltlsafe.experiments.chain import CHAIN_CELL_FN, Task, plan_tasks
 from ltlsafe.experiments.grid import Cell, SweepSpec
 from ltlsafe.experiments.lock import LOCK_NAME, SweepLock
@@ -219,6 +220,7 @@ def run_sweep(
         engine, workers, address, resume, cell_fn, display, write_results, cell_timeout, chain
     )
     options.validate()
+    check_cells(spec.cells)  # what a cell reads after training, checked before any trains
     out = Path(out_dir)
     runs = out / "runs"
     try:

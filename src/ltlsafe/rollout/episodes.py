@@ -18,7 +18,7 @@ from ltlsafe.logic.monitor import Verdict
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["MAX_EPISODE_STEPS", "rollout"]
+__all__ = ["MAX_EPISODE_STEPS", "rollout", "trajectory_width"]
 
 #: Guard against environments without a step limit.
 MAX_EPISODE_STEPS = 100_000
@@ -135,3 +135,21 @@ def _step_rows(
     for name, values in record.extras.items():
         row[name] = np.asarray(values, np.float64)[idx]
     return row
+
+
+def trajectory_width(config: Any) -> tuple[int, int]:
+    """``(step limit, columns per row)`` of ``config``'s trajectories, from one copy."""
+    from ltlsafe.config import make_core
+    from ltlsafe.limits import BOOKKEEPING_COLUMNS
+    from ltlsafe.rollout.vec_env import sub_action_counts
+
+    core = make_core(config, num_envs=1)
+    try:
+        obs = int(getattr(core.single_observation_space, "shape", (1,))[0] or 1)
+        actions = len(sub_action_counts(core.single_action_space))
+        labels = len(getattr(core, "label_names", ()))
+        extras = len(getattr(core, "extra_names", ()))
+    finally:
+        if callable(getattr(core, "close", None)):
+            core.close()
+    return int(config.horizon), obs + actions + labels + extras + BOOKKEEPING_COLUMNS

@@ -26,20 +26,22 @@ import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from ltlsafe import __version__, atomic
 from ltlsafe.config import TrainConfig, load_run_config
 from ltlsafe.errors import ConfigError
+from ltlsafe.limits import (
+    MAX_COPIES,
+    check_copies,
+    check_recorded_episodes,
+)
 from ltlsafe.logic.monitor import Verdict
 from ltlsafe.rundir import MODEL, RunDir
 from ltlsafe.rundir.lock import holds_run_lock
 from ltlsafe.stats import describe_mean, describe_rate
-
-if TYPE_CHECKING:
-    pass
 
 #: Offset of the default evaluation seed from the training seed.
 EVAL_SEED_OFFSET = 1_000_000
@@ -74,7 +76,7 @@ def evaluate(
         OutputError: A file cannot be written, or a folder inside the run is a link.
     """
     from ltlsafe.rollout.actors import load_run_model, make_actor
-    from ltlsafe.rollout.episodes import rollout
+    from ltlsafe.rollout.episodes import rollout, trajectory_width
     from ltlsafe.rollout.venv import build_venv, seed_everything
     from ltlsafe.rundir.trajectories import write_trajectories
 
@@ -83,6 +85,8 @@ def evaluate(
     policy = "random" if random_policy else policy
     run = RunDir(run_dir, policy)
     config = load_run_config(run_dir)
+    check_recorded_episodes("episodes", episodes, *trajectory_width(config), most=MAX_COPIES)
+    check_copies("episodes", episodes, " (the episodes run at once, one copy each)")
     seed = config.seed + EVAL_SEED_OFFSET if seed is None else int(seed)
     seed_everything(seed)
     venv = build_venv(config, num_envs=episodes, seed=seed)

@@ -15,6 +15,7 @@ hook (:mod:`ltlsafe.envs.generic.models`). The core is
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 from collections.abc import Mapping
@@ -30,6 +31,8 @@ GYM_PREFIX = "gym:"
 CONFIG_OPTIONS = ("env_kwargs", "wrappers", "labelling", "vec_env", "shield_simulate", "model")
 #: The options that only the exact model reads (not the core, not the single env).
 MODEL_OPTIONS = ("model",)
+#: The core option derived from the config's spec: its atoms (see ``GymCore``'s ``atoms``).
+ATOMS_OPTION = "atoms"
 #: Step limit when the environment declares none.
 FALLBACK_HORIZON = 1000
 _HORIZONS: dict[str, int] = {}
@@ -46,6 +49,14 @@ class GymProfile(EnvProfile):
 
         opts = _core_kwargs(options, drop=MODEL_OPTIONS)
         return GymCore(int(num_envs), env_id=self.gym_id, **opts)
+
+    def core_options(self, config: Mapping[str, Any]) -> dict[str, Any]:
+        """The Gymnasium fields of ``config``, and the atoms of its spec."""
+        out = super().core_options(config)
+        atoms = spec_atoms(str(config.get("spec") or ""))
+        if atoms:
+            out[ATOMS_OPTION] = atoms
+        return out
 
     def make_env(
         self, options: Mapping[str, Any] | None = None, render_mode: str | None = None
@@ -100,9 +111,34 @@ class GymProfile(EnvProfile):
         return _HORIZONS[key]
 
 
+def spec_atoms(spec: str) -> tuple[str, ...]:
+    """The Boolean atoms ``spec`` reads, sorted (none for an empty or malformed spec)."""
+    from ltlsafe.errors import LtlsafeError
+    from ltlsafe.logic import parse
+    from ltlsafe.logic.syntax import Atom
+
+    if not spec.strip():
+        return ()
+    try:
+        formula = parse(spec)
+    except LtlsafeError:  # the spec check reports it, naming the field
+        return ()
+    names: set[str] = set()
+    stack: list[Any] = [formula]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, Atom):
+            names.add(node.name)
+        elif dataclasses.is_dataclass(node):
+            stack.extend(getattr(node, f.name) for f in dataclasses.fields(node))
+        elif isinstance(node, (tuple, list)):
+            stack.extend(node)
+    return tuple(sorted(names))
+
+
 def _core_kwargs(options: Mapping[str, Any] | None, drop: tuple[str, ...] = ()) -> dict[str, Any]:
     opts = {k: v for k, v in (options or {}).items() if k not in drop}
-    unknown = sorted(set(opts) - set(CONFIG_OPTIONS))
+    unknown = sorted(set(opts) - {*CONFIG_OPTIONS, ATOMS_OPTION})
     if unknown:
         raise ConfigError(
             f"env_options: a Gymnasium environment takes no env_options ({', '.join(unknown)}); "
