@@ -11,18 +11,19 @@ Each field's docstring below is its documentation; ``ltlsafe train --help`` prin
 
 from __future__ import annotations
 
-import ast
 import dataclasses
 import difflib
-import inspect
+import functools
 import json
 import math
 import os
+import typing
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import pydantic
 import yaml
 
 from ltlsafe.envs.profile import EnvProfile, get_profile
@@ -174,8 +175,7 @@ class TrainConfig:
                 raise ConfigError(
                     f"config: unknown key {key!r}{hint}; allowed keys: {', '.join(names)}"
                 )
-        types = _field_types()
-        values = {k: _coerce(k, v, types[k]) for k, v in data.items()}
+        values = {k: _coerce(k, v) for k, v in data.items()}
         config = cls(**values)
         config.validate()
         return config
@@ -460,20 +460,12 @@ def set_dotted(target: dict[str, Any], key: str, value: Any, *, where: str = "")
 
 
 def field_help() -> dict[str, str]:
-    """Each field's docstring (the text under the field in the source), for ``--help``."""
-    tree = ast.parse(inspect.getsource(TrainConfig))
-    body = tree.body[0].body  # type: ignore[attr-defined]
-    docs: dict[str, str] = {}
-    for node, nxt in zip(body, body[1:]):
-        if (
-            isinstance(node, ast.AnnAssign)
-            and isinstance(node.target, ast.Name)
-            and isinstance(nxt, ast.Expr)
-            and isinstance(nxt.value, ast.Constant)
-            and isinstance(nxt.value.value, str)
-        ):
-            docs[node.target.id] = nxt.value.value.strip()
-    return docs
+    """Each field's docstring (the text under the field in the source), for ``--help``.
+
+    Read by pydantic (``use_attribute_docstrings``), which builds the config's schema.
+    """
+    properties = _schema_adapter().json_schema()["properties"]
+    return {name: str(properties[name].get("description", "")).strip() for name in properties}
 
 
 def describe_fields() -> str:
@@ -487,66 +479,57 @@ def describe_fields() -> str:
     return "\n".join(lines)
 
 
-def _field_types() -> dict[str, str]:
-    return {f.name: str(f.type) for f in dataclasses.fields(TrainConfig)}
+@functools.cache
+def _schema_adapter() -> pydantic.TypeAdapter[TrainConfig]:
+    """The config as pydantic sees it: its schema, with each field's docstring."""
+    TrainConfig.__pydantic_config__ = pydantic.ConfigDict(  # type: ignore[attr-defined]
+        use_attribute_docstrings=True
+    )
+    return pydantic.TypeAdapter(TrainConfig)
 
 
-def _coerce(name: str, value: Any, type_text: str) -> Any:
-    """Convert a YAML/CLI value to the field's type, or raise ConfigError naming the field."""
+@functools.cache
+def _field_adapters() -> dict[str, tuple[pydantic.TypeAdapter[Any], str]]:
+    """Field name → (pydantic's validator of its type, the type as text)."""
+    hints = typing.get_type_hints(TrainConfig)
+    return {
+        f.name: (pydantic.TypeAdapter(hints[f.name]), str(f.type))
+        for f in dataclasses.fields(TrainConfig)
+    }
+
+
+def _coerce(name: str, value: Any) -> Any:
+    """Convert a YAML/CLI value to the field's type (pydantic's lax mode: ``"6e-4"`` is a
+    float, ``"yes"`` a bool, ``64.0`` an int, ``1.7`` is not), or raise ConfigError naming
+    the field."""
+    adapter, type_text = _field_adapters()[name]
     optional = "None" in type_text
-    if value is None:
-        if optional:
-            return None
+    base = type_text.replace(" | None", "")
+    if value is None and not optional:
         raise ConfigError(f"{name}: a value is required ({type_text})")
     if optional and value == "":
-        return None
-    base = type_text.replace(" | None", "")
+        return None  # an empty --set value or YAML field means "the default"
+    if base in ("int", "float") and isinstance(value, bool):
+        raise ConfigError(f"{name}: expected {base}, got {value!r}")
+    if base == "int" and isinstance(value, str):
+        value = _exponent_int(value)  # YAML 1.1 and --set give 1e5 as text
     try:
-        if base == "bool":
-            if isinstance(value, bool):
-                return value
-            if str(value).lower() in ("true", "yes", "1", "on"):
-                return True
-            if str(value).lower() in ("false", "no", "0", "off"):
-                return False
-            raise ValueError(value)
-        if base == "int":
-            if isinstance(value, bool) or (isinstance(value, float) and not value.is_integer()):
-                raise ValueError(value)
-            return int(float(value)) if isinstance(value, str) else int(value)
-        if base == "float":
-            if isinstance(value, bool):
-                raise ValueError(value)
-            result = float(value)  # "6e-4" is a string to YAML 1.1; float() reads it
-            if math.isnan(result):
-                raise ValueError(value)
-            return result
-        if base == "str":
-            if not isinstance(value, str):
-                raise ValueError(value)
-            return value
-        if base.startswith("list"):
-            if not isinstance(value, (list, tuple)):
-                raise ValueError(value)
-            return [_whole(v) for v in value] if base == "list[int]" else list(value)
-        if base.startswith("dict"):
-            if not isinstance(value, Mapping):
-                raise ValueError(value)
-            return dict(value)
-    except (TypeError, ValueError) as exc:
+        result = adapter.validate_python(value)
+    except pydantic.ValidationError as exc:
         what = f"{base} (whole numbers)" if base == "list[int]" else base
         raise ConfigError(f"{name}: expected {what}, got {value!r}") from exc
-    return value
+    if isinstance(result, float) and math.isnan(result):
+        raise ConfigError(f"{name}: expected {base}, got {value!r}")
+    return result
 
 
-def _whole(value: Any) -> int:
-    """An integer list item: ``64`` or ``64.0``, not ``1.7`` (``int`` would drop the .7)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
-        raise ValueError(value)
-    number = float(value) if isinstance(value, str) else value
-    if isinstance(number, float) and not number.is_integer():
-        raise ValueError(value)
-    return int(number)
+def _exponent_int(text: str) -> Any:
+    """``"1e5"`` as the whole number 100000; any other text unchanged (pydantic judges it)."""
+    try:
+        number = float(text)
+    except ValueError:
+        return text
+    return int(number) if number.is_integer() else text
 
 
 def _positive(name: str, value: float) -> None:
