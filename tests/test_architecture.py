@@ -24,7 +24,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("logic",),
     ("envs",),
     ("safety",),
-    ("config",),
+    ("config", "learners"),
     ("rollout",),
     ("train",),
     ("mdp",),

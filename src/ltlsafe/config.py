@@ -27,6 +27,7 @@ import yaml
 
 from ltlsafe.envs.profile import EnvProfile, get_profile
 from ltlsafe.errors import ConfigError, LtlsafeError
+from ltlsafe.learners import ROLLOUT_FIELDS, check_fields, check_support, get_algorithm, space_kind
 from ltlsafe.safety.constraint import MODES
 from ltlsafe.safety.lagrangian import DEFAULT_COST_LIMIT, DEFAULT_INITIAL, DEFAULT_LR
 from ltlsafe.yamlfile import load_yaml
@@ -147,6 +148,12 @@ class TrainConfig:
     tensorboard: bool = True
     """Write TensorBoard logs into the run's ``tb/`` folder (only when tensorboard is installed)."""
 
+    algo: str = "ppo"
+    """Learner: ``ppo``, ``a2c``, ``trpo``, ``maskable_ppo`` (on-policy), ``sac``, ``td3``, ``tqc``, ``dqn``, ``qrdqn`` (off-policy); the PPO fields above apply only where the learner has them (docs/own_env.md, Learners)."""
+
+    algo_kwargs: dict[str, Any] = field(default_factory=dict)
+    """The learner's own keyword arguments (e.g. ``buffer_size``, ``learning_starts``, ``train_freq`` for SAC), passed to its class and saved with the run."""
+
     # --- construction -------------------------------------------------------------------
 
     @classmethod
@@ -264,16 +271,22 @@ class TrainConfig:
         for name in ("total_timesteps", "n_envs", "n_steps", "batch_size", "n_epochs"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name}: must be an integer >= 1, got {getattr(self, name)!r}")
+        self._validate_algo()
         if self.batch_size < 2:
             # PPO normalises advantages within a minibatch: one sample has no spread
             # (SB3 asserts batch_size > 1).
             raise ConfigError(f"batch_size: must be an integer >= 2, got {self.batch_size!r}")
-        if self.batch_size > self.n_envs * self.n_steps:
+        learner = get_algorithm(self.algo)
+        if (
+            learner.on_policy
+            and "batch_size" in learner.fields
+            and (self.batch_size > self.n_envs * self.n_steps)
+        ):
             raise ConfigError(
                 f"batch_size: {self.batch_size} is larger than a rollout "
                 f"(n_envs × n_steps = {self.n_envs * self.n_steps})"
             )
-        if self.n_envs * self.n_steps < 2:
+        if learner.on_policy and self.n_envs * self.n_steps < 2:
             raise ConfigError("n_steps: a rollout needs at least 2 samples (n_envs × n_steps >= 2)")
         for name in ("gamma", "gae_lambda"):
             value = getattr(self, name)
@@ -296,6 +309,14 @@ class TrainConfig:
                 f"policy: expected MlpPolicy or module:Class (an SB3 ActorCriticPolicy), got "
                 f"{policy!r}"
             )
+
+    def _validate_algo(self) -> None:
+        """The learner exists and takes every PPO field set away from its default."""
+        if not isinstance(self.algo_kwargs, dict):
+            raise ConfigError("algo_kwargs: must be a mapping of the learner's arguments")
+        defaults = {f.name: f.default for f in dataclasses.fields(TrainConfig)}
+        values = {name: getattr(self, name) for name in ROLLOUT_FIELDS}
+        check_fields(self.algo, values, defaults, self.algo_kwargs)
 
     def _validate_gym_fields(self, profile: EnvProfile) -> None:
         """The Gymnasium fields: only for a ``gym:`` environment, each of the right form."""
@@ -348,6 +369,8 @@ class TrainConfig:
         try:
             labels = tuple(core.label_names)
             source = getattr(core, "label_source", None)
+            kind = space_kind(core.single_action_space)
+            check_support(self.algo, action_space=kind, mode=self.mode)
             if self.mode == "shield" and getattr(core, "predict_labels", None) is None:
                 message = getattr(core, "no_predictor_message", None)
                 if message:

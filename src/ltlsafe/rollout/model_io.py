@@ -1,4 +1,7 @@
-"""Loading a run's ``model.zip`` (Stable-Baselines3 PPO), with one-line errors.
+"""Loading a run's ``model.zip`` (a Stable-Baselines3 or sb3-contrib model), with one-line errors.
+
+The class is the run's learner: ``algo`` in the ``config.json`` beside the file (PPO for a
+run older than the key, or a file outside a run folder), or the ``algo`` argument.
 
 ``model.zip`` is Stable-Baselines3's format, and SB3 unpickles part of it (cloudpickle in
 the ``data`` member, ``torch.load`` for the weights): loading a model can run code stored
@@ -13,12 +16,14 @@ SB3 or torch.
 
 from __future__ import annotations
 
+import json
 import os
 import zipfile
 from pathlib import Path
 from typing import Any
 
 from ltlsafe.errors import ConfigError
+from ltlsafe.learners import algorithm_class, get_algorithm
 
 #: Members every SB3 model archive has (``save_to_zip_file``): the pickled attributes and
 #: the policy's weights.
@@ -62,8 +67,19 @@ def check_model_file(path: str | os.PathLike[str]) -> Path:
     return p
 
 
-def load_model(path: str | os.PathLike[str], *, env: Any = None) -> Any:
-    """Load a PPO model on the CPU, checked first; with ``env``, check that it fits.
+def run_algo(path: str | os.PathLike[str]) -> str:
+    """The ``algo`` of the run whose ``model.zip`` is ``path`` (``ppo`` when none is saved)."""
+    config = Path(path).parent / "config.json"
+    try:
+        data = json.loads(config.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return "ppo"
+    algo = data.get("algo", "ppo") if isinstance(data, dict) else "ppo"
+    return algo if isinstance(algo, str) else "ppo"
+
+
+def load_model(path: str | os.PathLike[str], *, env: Any = None, algo: str | None = None) -> Any:
+    """Load a model of the run's learner on the CPU, checked first; with ``env``, check it fits.
 
     Only load models from a trusted source (:data:`TRUST_NOTE`).
 
@@ -72,24 +88,25 @@ def load_model(path: str | os.PathLike[str], *, env: Any = None) -> Any:
         env: The environment the model will act in (anything with ``observation_space``
             and ``action_space``, e.g. the run's ``ConstrainedVecEnv``); the model's
             spaces must equal its spaces.
+        algo: The learner (an ``algo`` value); default :func:`run_algo`.
 
     Returns:
-        The loaded ``stable_baselines3.PPO``.
+        The loaded model (``stable_baselines3.PPO`` for a PPO run).
 
     Raises:
-        ConfigError: The file is damaged or not a PPO model (see
+        ConfigError: The file is damaged or not a model of the learner (see
             :func:`check_model_file`), SB3 cannot load it, or it does not fit ``env``.
     """
     p = check_model_file(path)
-    from stable_baselines3 import PPO
-
+    name = run_algo(p) if algo is None else algo
+    cls = algorithm_class(get_algorithm(name).name)
     try:
-        model = PPO.load(p, device="cpu")
+        model = cls.load(p, device="cpu")
     except Exception as exc:  # SB3/torch/pickle raise anything on a malformed archive
         reason = " ".join(str(exc).split()) or type(exc).__name__
         raise ConfigError(
-            f"model: {str(p)!r} cannot be loaded as a PPO model ({type(exc).__name__}: "
-            f"{reason[:200]})"
+            f"model: {str(p)!r} cannot be loaded as a {cls.__name__} model "
+            f"({type(exc).__name__}: {reason[:200]})"
         ) from None
     if env is not None:
         _check_fits(p, model, env)

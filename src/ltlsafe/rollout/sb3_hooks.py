@@ -17,10 +17,13 @@ import numpy as np
 def action_probabilities(policy: Any, obs: np.ndarray) -> list[np.ndarray] | None:
     """Per-sub-action probabilities ``(n, nvec[j])`` of an SB3 policy at ``obs`` ``(n, d)``.
 
-    Returns ``None`` when the policy's distribution is not a (multi-)categorical one.
+    Returns ``None`` when the policy's distribution is not a (multi-)categorical one, or
+    the policy has none (a Q-network: DQN's ties are then broken in the fixed order).
     """
     import torch
 
+    if not callable(getattr(policy, "get_distribution", None)):
+        return None
     cached = getattr(policy, "last_distribution", None)  # a policy that keeps its last pass
     if cached is not None and cached[0].shape == obs.shape and np.array_equal(cached[0], obs):
         dist = cached[1]

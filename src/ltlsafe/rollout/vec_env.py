@@ -65,6 +65,7 @@ class ConstrainedVecEnv(VecEnv):
         self.policy: Any = None
         self._actions = np.zeros((n, len(self.nvec)), dtype=np.int64)
         self._last_obs: np.ndarray | None = None
+        self._mask: Any = None  # the SafeActionMask, made on first use
         #: The environment observation (without product augmentation) the next action sees.
         self.raw_obs = np.zeros((n,) + tuple(core.single_observation_space.shape), np.float32)
         #: What the last step produced (``None`` before the first step).
@@ -170,8 +171,24 @@ class ConstrainedVecEnv(VecEnv):
         if callable(close):
             close()
 
+    def action_masks(self) -> np.ndarray:
+        """``(N, sum(nvec))`` bool: the sub-action values a masking learner may sample now.
+
+        In mode ``shield``, the shield's safe actions (:mod:`ltlsafe.safety.action_mask`);
+        otherwise every action. sb3-contrib's MaskablePPO reads them before each step.
+        """
+        if self.layer.shield is None:
+            return np.ones((self.num_envs, int(self.nvec.sum())), dtype=bool)
+        if self._mask is None:
+            from ltlsafe.safety.action_mask import SafeActionMask
+
+            self._mask = SafeActionMask(self.layer.shield)
+        return self._mask(self.num_envs)
+
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
         """Attributes of the copies: the core's attribute, repeated (``render_mode`` is None)."""
+        if attr_name == "action_masks":
+            return [self.action_masks for _ in self._get_indices(indices)]
         value = None if attr_name == "render_mode" else getattr(self.core, attr_name)
         return [value for _ in self._get_indices(indices)]
 
@@ -182,7 +199,11 @@ class ConstrainedVecEnv(VecEnv):
     def env_method(
         self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any
     ) -> list[Any]:
-        """Call a method of the core once per requested copy index."""
+        """Call a method of the core once per requested copy index (``action_masks``: the
+        rows of :meth:`action_masks`)."""
+        if method_name == "action_masks":
+            masks = self.action_masks()
+            return [masks[i] for i in self._get_indices(indices)]
         method = getattr(self.core, method_name)
         return [method(*args, **kwargs) for _ in self._get_indices(indices)]
 

@@ -30,10 +30,13 @@ class ConstraintCallback(BaseCallback):
     Args:
         venv: The training env (:class:`~ltlsafe.rollout.vec_env.ConstrainedVecEnv`).
         progress_path: Where ``progress.csv`` goes (rewritten atomically each rollout).
+        row_every: Write a row only once this many timesteps passed since the last one
+            (0 = every rollout; off-policy learners end a rollout every few steps).
     """
 
-    def __init__(self, venv: Any, progress_path: str | Path | None) -> None:
+    def __init__(self, venv: Any, progress_path: str | Path | None, *, row_every: int = 0) -> None:
         super().__init__(verbose=0)
+        self.row_every = int(row_every)
         self.venv = venv
         self.progress_path = Path(progress_path) if progress_path is not None else None
         self.rows: list[dict[str, float]] = []
@@ -54,6 +57,8 @@ class ConstraintCallback(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
+        if self.row_every and self.num_timesteps - self._last_steps < self.row_every:
+            return  # the episodes wait in the venv for the next row
         episodes = self.venv.drain_episodes()
         lam = float("nan")
         if self.venv.lagrangian is not None:
@@ -65,6 +70,10 @@ class ConstraintCallback(BaseCallback):
                 self._reshape_rollout(old, lam)
             self.lambda_history.append(lam)
         self._write_row(episodes, lam)
+
+    def _on_training_end(self) -> None:
+        if self.row_every and self.num_timesteps > self._last_steps:
+            self._write_row(self.venv.drain_episodes(), float("nan"))  # the steps since
 
     def _reshape_rollout(self, old: float, new: float) -> None:
         """Re-shape the collected rewards with the new λ and recompute GAE before the update.

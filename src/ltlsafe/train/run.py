@@ -2,12 +2,12 @@
 
 ``train(config, run_dir)`` validates the config (environment options, spec atoms) before any
 training, seeds torch / numpy / the environment copies, builds the batched core, the
-constraint layer and SB3's PPO, trains, and writes (all atomically)::
+constraint layer and the learner (``algo``: SB3's PPO by default), trains, and writes (all atomically)::
 
     run_dir/config.json    the validated config (loads back with TrainConfig.from_dict)
     run_dir/run.json       package versions, final λ, wall time, throughput
     run_dir/progress.csv   one row per rollout (ltlsafe.rundir.PROGRESS_COLUMNS)
-    run_dir/model.zip      the SB3 PPO model
+    run_dir/model.zip      the SB3 model (of the config's algo)
     run_dir/tb/            TensorBoard logs, when tensorboard is installed
 
 The same config and seed give the same model (single torch thread, deterministic torch ops).
@@ -37,9 +37,13 @@ from typing import Any
 from ltlsafe import __version__, atomic
 from ltlsafe.config import TrainConfig
 from ltlsafe.errors import ConfigError
+from ltlsafe.learners import get_algorithm
 from ltlsafe.rollout.actors import attach_policy
 from ltlsafe.rollout.venv import build_venv, seed_everything
 from ltlsafe.rundir import RunDir, progress_csv
+from ltlsafe.train.algorithms import effective_policy, make_model, policy_spec
+
+__all__ = ["Checkpoint", "RunResult", "make_ppo", "policy_spec", "train"]
 
 #: Packages whose versions are recorded in ``run.json``.
 RECORDED_PACKAGES = (
@@ -47,6 +51,7 @@ RECORDED_PACKAGES = (
     "scipy",
     "torch",
     "stable-baselines3",
+    "sb3-contrib",
     "gymnasium",
     "pandas",
     "pyarrow",
@@ -127,46 +132,10 @@ def unchecked_distributions() -> Iterator[None]:
         torch.distributions.Distribution.set_default_validate_args(before)
 
 
-def policy_spec(config: TrainConfig) -> tuple[Any, dict[str, Any]]:
-    """The SB3 policy (``"MlpPolicy"`` or a class) and its ``policy_kwargs`` for ``config``."""
-    name = config.resolved_policy
-    if name == "MlpPolicy":
-        return name, {"net_arch": list(config.net_arch), **config.policy_kwargs}
-    module, _, attr = name.partition(":")
-    try:
-        cls = getattr(importlib.import_module(module), attr)
-    except (ImportError, AttributeError) as exc:
-        raise ConfigError(f"policy: cannot import {name!r}: {exc}") from None
-    kwargs = dict(config.policy_kwargs)
-    if name == config.profile.policy:  # the environment's own policy reads its options
-        kwargs.setdefault("env_options", dict(config.env_options))
-    return cls, kwargs
-
-
 def make_ppo(config: TrainConfig, venv: Any, tensorboard_log: str | None = None) -> Any:
-    """SB3 PPO with the config's settings on ``venv`` (CPU, seeded)."""
-    from stable_baselines3 import PPO
-
-    policy, policy_kwargs = policy_spec(config)
-    return PPO(
-        policy,
-        venv,
-        learning_rate=config.learning_rate,
-        n_steps=config.n_steps,
-        batch_size=config.batch_size,
-        n_epochs=config.n_epochs,
-        gamma=config.gamma,
-        gae_lambda=config.gae_lambda,
-        clip_range=config.clip_range,
-        ent_coef=config.ent_coef,
-        vf_coef=config.vf_coef,
-        max_grad_norm=config.max_grad_norm,
-        policy_kwargs=policy_kwargs,
-        tensorboard_log=tensorboard_log,
-        seed=config.seed,
-        device="cpu",
-        verbose=0,
-    )
+    """The learner of ``config`` on ``venv`` (:func:`ltlsafe.train.algorithms.make_model`;
+    the name is older than the ``algo`` key)."""
+    return make_model(config, venv, tensorboard_log=tensorboard_log)
 
 
 def _tensorboard_available() -> bool:
@@ -210,6 +179,12 @@ def check_checkpoints(
     """
     if not checkpoints:
         return
+    if not get_algorithm(config.algo).on_policy:
+        # A replay buffer is not saved with the model: a longer run's model at B timesteps
+        # saw a buffer that a run of budget B would also have, but its next update differs.
+        raise ConfigError(
+            f"checkpoints: only on-policy learners take checkpoints, not algo {config.algo!r}"
+        )
     if not constant_schedules(config):
         raise ConfigError("checkpoints: the learning rate and clip range must be constants")
     if tensorboard_logging(config):
@@ -239,7 +214,7 @@ def train(
     callbacks: Sequence[Any] = (),
     checkpoints: Sequence[Checkpoint] = (),
 ) -> RunResult:
-    """Train PPO under ``config`` and write the run directory.
+    """Train the config's learner under ``config`` and write the run directory.
 
     Args:
         config: A :class:`TrainConfig` (validated again here, with the environment and spec).
@@ -312,9 +287,11 @@ def _train_into(
 
     venv = build_venv(config)
     tb = str(out / "tb") if config.tensorboard and _tensorboard_available() else None
-    model = make_ppo(config, venv, tensorboard_log=tb)
+    model = make_model(config, venv, tensorboard_log=tb)
     attach_policy(config, venv, model)
-    callback = ConstraintCallback(venv, run.progress)
+    # Off-policy learners end a "rollout" every train_freq steps: one row per 1,000 steps.
+    every = 0 if get_algorithm(config.algo).on_policy else max(1000, config.n_envs)
+    callback = ConstraintCallback(venv, run.progress, row_every=every)
     start = time.perf_counter()
     saver = _checkpoint_saver(checkpoints, venv, callback, start)
     with unchecked_distributions():
@@ -322,7 +299,7 @@ def _train_into(
             total_timesteps=config.total_timesteps,
             callback=[callback, *callbacks, *([saver] if saver is not None else [])],
             progress_bar=config.progress_bar,
-            tb_log_name="ppo",
+            tb_log_name=config.algo,
         )
     paused = saver.paused if saver is not None else 0.0
     seconds = time.perf_counter() - start - paused  # a run of this budget saves no checkpoint
@@ -357,8 +334,9 @@ def _write_run(
         run.run_info,
         {
             "versions": package_versions(),
-            "policy": config.resolved_policy,
-            "policy_kwargs": model.policy_kwargs,
+            "algo": config.algo,
+            "policy": effective_policy(config),
+            "policy_kwargs": _jsonable(model.policy_kwargs),
             "shaping": config.resolved_shaping,
             "timesteps": timesteps,
             "seconds": seconds,
@@ -370,6 +348,19 @@ def _write_run(
         },
     )
     return result
+
+
+def _jsonable(value: Any) -> Any:
+    """``value`` for JSON: a class (A2C's optimizer_class) as ``module.Name``, else repr."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    if isinstance(value, type):
+        return f"{value.__module__}.{value.__qualname__}"
+    return repr(value)
 
 
 def _checkpoint_saver(
