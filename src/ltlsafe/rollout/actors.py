@@ -19,7 +19,15 @@ from ltlsafe.config import TrainConfig
 from ltlsafe.errors import ConfigError
 from ltlsafe.rundir import MODEL, RunDir
 
-__all__ = ["Actor", "ModelActor", "RandomPolicy", "attach_policy", "load_run_model", "make_actor"]
+__all__ = [
+    "Actor",
+    "ModelActor",
+    "RandomPolicy",
+    "UniformBoxPolicy",
+    "attach_policy",
+    "load_run_model",
+    "make_actor",
+]
 
 #: ``obs (N, d) -> actions (N, m)``: what acts in a batched environment.
 Actor = Callable[[np.ndarray], np.ndarray]
@@ -40,6 +48,26 @@ class RandomPolicy:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Actions ``(N, len(nvec))`` for ``N = len(obs)``."""
         return self.rng.integers(0, self.nvec, size=(len(obs), len(self.nvec)))
+
+
+class UniformBoxPolicy:
+    """Uniformly random continuous actions within a ``Box``'s bounds, seeded.
+
+    Args:
+        low: Lower bounds ``(m,)`` (finite; an unbounded entry is drawn from ``[-1, 1]``).
+        high: Upper bounds ``(m,)``.
+        seed: Seed of the generator.
+    """
+
+    def __init__(self, low: np.ndarray, high: np.ndarray, seed: int | None = 0) -> None:
+        self.low = np.where(np.isfinite(low), low, -1.0).astype(np.float32)
+        self.high = np.where(np.isfinite(high), high, 1.0).astype(np.float32)
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Actions ``(N, m)`` float32 for ``N = len(obs)``."""
+        draw = self.rng.uniform(self.low, self.high, size=(len(obs), len(self.low)))
+        return draw.astype(np.float32)
 
 
 class ModelActor:
@@ -110,6 +138,8 @@ def make_actor(
         model: The loaded model (:func:`load_run_model`), for ``policy == "model"``.
     """
     if policy == "random":
+        if getattr(venv, "continuous", False):
+            return UniformBoxPolicy(venv.action_space.low, venv.action_space.high, seed)
         return RandomPolicy(venv.nvec, seed)
     if policy != MODEL:
         reference: Actor = config.profile.make_policy(policy, config.env_options)

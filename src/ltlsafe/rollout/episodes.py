@@ -117,8 +117,9 @@ def _step_rows(
     for j in range(raw.shape[1]):
         row[f"obs_{j}"] = raw[idx, j]
     executed = np.asarray(record.actions).reshape(raw.shape[0], -1)
+    kind = np.float32 if executed.dtype.kind == "f" else np.int16  # Box: float32 columns
     for j in range(executed.shape[1]):
-        row[f"action_{j}"] = executed[idx, j].astype(np.int16)
+        row[f"action_{j}"] = executed[idx, j].astype(kind)
     row["reward"] = np.asarray(record.reward, np.float64)[idx]
     row["env_reward"] = np.asarray(record.env_reward, np.float64)[idx]
     row["cost"] = np.asarray(record.cost, np.float32)[idx]

@@ -27,7 +27,10 @@ from ltlsafe.safety.layer import ConstraintLayer, StepRecord
 
 
 def sub_action_counts(space: spaces.Space[Any]) -> np.ndarray:
-    """``nvec`` of a ``MultiDiscrete`` action space, ``[n]`` of a ``Discrete(n)``."""
+    """``nvec`` of a ``MultiDiscrete`` action space, ``[n]`` of a ``Discrete(n)``, and no
+    counts (an empty array) for a ``Box``: a continuous action has no finite set of values."""
+    if isinstance(space, spaces.Box):
+        return np.zeros(0, dtype=np.int64)
     if isinstance(space, spaces.Discrete):
         return np.asarray([int(space.n)], dtype=np.int64)
     return np.asarray(space.nvec, dtype=np.int64).reshape(-1)  # type: ignore[attr-defined]
@@ -56,14 +59,19 @@ class ConstrainedVecEnv(VecEnv):
         self.layer = layer
         self.shaping = shaping
         n = int(core.num_envs)
-        self.nvec = sub_action_counts(core.single_action_space)
+        space = core.single_action_space
+        self.nvec = sub_action_counts(space)
         # A Discrete core is shown to SB3 as Discrete (a Categorical policy); the layer and
         # the trajectories see its actions as one sub-action, shape (N, 1).
-        discrete = isinstance(core.single_action_space, spaces.Discrete)
+        discrete = isinstance(space, spaces.Discrete)
+        #: A ``Box`` core: actions are float32 rows of :attr:`action_dim` entries (flattened).
+        self.continuous = isinstance(space, spaces.Box)
+        self.action_dim = int(np.prod(space.shape)) if self.continuous else len(self.nvec)
+        self._action_dtype = np.float32 if self.continuous else np.int64
         self._base_seed = seed
         #: The SB3 policy whose probabilities break shield ties (see :meth:`set_policy`).
         self.policy: Any = None
-        self._actions = np.zeros((n, len(self.nvec)), dtype=np.int64)
+        self._actions = np.zeros((n, self.action_dim), dtype=self._action_dtype)
         self._last_obs: np.ndarray | None = None
         self._mask: Any = None  # the SafeActionMask, made on first use
         #: The environment observation (without product augmentation) the next action sees.
@@ -73,9 +81,17 @@ class ConstrainedVecEnv(VecEnv):
         #: Episodes finished since the last :meth:`drain_episodes` (SB3 ``episode`` dicts).
         self.finished: list[dict[str, float]] = []
         obs_space = layer.observation_space(core.single_observation_space)
-        action_space = (
-            spaces.Discrete(int(self.nvec[0])) if discrete else spaces.MultiDiscrete(self.nvec)
-        )
+        action_space: spaces.Space[Any]
+        if self.continuous:
+            action_space = spaces.Box(
+                np.asarray(space.low, np.float32).reshape(-1),
+                np.asarray(space.high, np.float32).reshape(-1),
+                dtype=np.float32,
+            )
+        elif discrete:
+            action_space = spaces.Discrete(int(self.nvec[0]))
+        else:
+            action_space = spaces.MultiDiscrete(self.nvec)
         super().__init__(n, obs_space, action_space)
 
     @property
@@ -116,7 +132,9 @@ class ConstrainedVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         """Store the actions of the next step."""
-        self._actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs, len(self.nvec))
+        self._actions = np.asarray(actions, dtype=self._action_dtype).reshape(
+            self.num_envs, self.action_dim
+        )
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         """Step all copies; returns SB3's ``(obs, rewards, dones, infos)``."""

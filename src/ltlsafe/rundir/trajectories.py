@@ -8,7 +8,7 @@ column              dtype      meaning
 ``episode``         int32      episode index (rows of one episode are contiguous)
 ``t``               int32      step index within the episode, 0, 1, 2, …
 ``obs_0 … obs_{d-1}`` float32  the observation *before* the action
-``action_0 …``      int16      the action taken (one entry per robot)
+``action_0 …``      int16      the action taken (one entry per robot); float32 for ``Box``
 ``reward``          float64    the reward the agent was trained on (after any penalty)
 ``env_reward``      float64    the environment's reward (before the constraint)
 ``cost``            float32    monitor violations newly counted this step
@@ -29,8 +29,10 @@ A Gymnasium environment brought in by a config (``env: gym:ID``, docs/own_env.md
 its observation as :func:`gymnasium.spaces.flatten` makes it after the config's wrappers:
 ``Box`` entries in C order, ``Discrete(n)`` as an n-way one-hot, ``Dict``/``Tuple`` parts
 concatenated in key order, cast to float32 (MiniGrid's 7×7×3 view: ``obs_0 … obs_146``,
-row by row, 3 numbers per cell). A ``Discrete`` action is one column, ``action_0``; its labels
-are what the config's labelling hook returned.
+row by row, 3 numbers per cell). A ``Discrete`` action is one column, ``action_0``; a
+``Box`` (continuous) action of ``m`` entries is ``action_0 … action_{m-1}`` as float32, in
+C order (the executed action, after any shield); its labels are what the config's labelling
+hook returned. A table's action columns are all integer or all float.
 
 The file is plain Parquet: ``pandas.read_parquet(path)`` reads the table in one call;
 :func:`read_trajectories` also returns the metadata.
@@ -212,7 +214,7 @@ def validate_trajectories(df: pd.DataFrame) -> TrajectoryColumns:
             )
     for group, want in (
         (groups.obs, np.float32),
-        (groups.actions, np.int16),
+        (groups.actions, np.float32 if _continuous(df, groups) else np.int16),
         (groups.monitor, np.int32),
         (groups.extras, np.float64),
     ):
@@ -232,6 +234,11 @@ def validate_trajectories(df: pd.DataFrame) -> TrajectoryColumns:
             raise TrajectoryError(f"trajectory column {name!r} contains missing values")
     _validate_episodes(df)
     return groups
+
+
+def _continuous(df: pd.DataFrame, groups: TrajectoryColumns) -> bool:
+    """Whether the action columns hold a continuous action (a float ``action_0``)."""
+    return bool(groups.actions) and df[groups.actions[0]].dtype.kind == "f"
 
 
 def _validate_episodes(df: pd.DataFrame) -> None:
@@ -285,12 +292,13 @@ def normalize_trajectories(df: pd.DataFrame) -> pd.DataFrame:
     out.columns = pd.Index(groups.ordered())
     casts: dict[str, Any] = dict(_FIXED)
     casts.update({c: np.float32 for c in groups.obs})
-    casts.update({c: np.int16 for c in groups.actions})
+    continuous = _continuous(df, groups)
+    casts.update({c: np.float32 if continuous else np.int16 for c in groups.actions})
     casts.update({c: np.int32 for c in groups.monitor})
     casts.update({c: np.float64 for c in groups.extras})
     for c in groups.labels:
         casts[c] = np.bool_ if out[c].dtype.kind == "b" else np.float64
-    for c in groups.actions:
+    for c in () if continuous else groups.actions:
         a = out[c].to_numpy()
         if a.size and (a.min() < np.iinfo(np.int16).min or a.max() > np.iinfo(np.int16).max):
             raise TrajectoryError(f"trajectory column {c!r} has values outside int16")

@@ -193,7 +193,8 @@ class ConstraintLayer:
         Returns:
             The actions with what the shield did (nothing, outside mode ``shield``).
         """
-        a = np.asarray(actions, dtype=np.int64).reshape(self.num_envs, -1)
+        a = np.asarray(actions)  # float rows of a continuous action stay float
+        a = (a if a.dtype.kind == "f" else a.astype(np.int64)).reshape(self.num_envs, -1)
         if self.shield is None:
             none = np.zeros(self.num_envs, dtype=bool)
             return ShieldResult(a, none, none)

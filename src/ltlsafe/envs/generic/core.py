@@ -154,18 +154,24 @@ class GymCore:
             self.nvec = np.asarray([int(action_space.n)], dtype=np.int64)
         elif isinstance(action_space, spaces.MultiDiscrete):
             self.nvec = np.asarray(action_space.nvec, dtype=np.int64).reshape(-1)
+        elif isinstance(action_space, spaces.Box):
+            self.nvec = np.zeros(0, dtype=np.int64)  # continuous: float rows, no counts
         else:
             raise ConfigError(
                 f"env: {self.options.env_id!r} has actions {action_space}; the generic path "
-                "trains Discrete or MultiDiscrete actions (add a wrapper that discretises them)"
+                "trains Discrete, MultiDiscrete or Box actions (add a wrapper that maps them)"
             )
         self.single_action_space = action_space
         self._discrete = isinstance(action_space, spaces.Discrete)
+        self._box = isinstance(action_space, spaces.Box)
         self.single_observation_space = env.observation_space
         self.label_source = inner.labeller.source
         self.predictor: str | None = inner.predictor
         env.reset(seed=0)
         zero = 0 if isinstance(action_space, spaces.Discrete) else np.zeros(len(self.nvec), int)
+        if self._box:  # the action nearest the origin within the bounds
+            zero = np.clip(np.zeros(action_space.shape), action_space.low, action_space.high)
+            zero = zero.astype(action_space.dtype)
         _, _, _, _, info = env.step(zero)
         if ERROR_KEY in info:
             _raise_remote(info[ERROR_KEY])
@@ -208,7 +214,11 @@ class GymCore:
 
     def step(self, actions: np.ndarray) -> tuple[Any, ...]:
         """Step every copy (no autoreset for the caller: see the module docstring)."""
-        acts = np.asarray(actions, dtype=np.int64).reshape(self.num_envs, -1)
+        if self._box:
+            space = self.single_action_space
+            acts = np.asarray(actions, dtype=space.dtype).reshape(self.num_envs, *space.shape)
+        else:
+            acts = np.asarray(actions, dtype=np.int64).reshape(self.num_envs, -1)
         obs, reward, dones, infos = self.venv.step(acts[:, 0] if self._discrete else acts)
         n = self.num_envs
         labels = {
