@@ -154,6 +154,15 @@ class TrainConfig:
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
     """The learner's own keyword arguments (e.g. ``buffer_size``, ``learning_starts``, ``train_freq`` for SAC), passed to its class and saved with the run."""
 
+    shield_projection: str = ""
+    """Box actions in mode ``shield``: ``module:function`` called as ``(obs (R, d), actions (R, m)) -> (R, m)`` repairing unsafe actions; its output is the shield's first candidate."""
+
+    safe_action: str = ""
+    """Box actions in mode ``shield``: ``module:function`` ``(obs, actions) -> actions`` giving a fallback action, checked with the other candidates."""
+
+    shield_candidates: int = 32
+    """Box actions in mode ``shield``: Gaussian candidates drawn around an unsafe action (seeded), the closest safe one executed."""
+
     # --- construction -------------------------------------------------------------------
 
     @classmethod
@@ -272,6 +281,12 @@ class TrainConfig:
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name}: must be an integer >= 1, got {getattr(self, name)!r}")
         self._validate_algo()
+        for name in ("shield_projection", "safe_action"):
+            value = getattr(self, name).strip()
+            if value and ":" not in value:
+                raise ConfigError(f"{name}: expected module:function, got {value!r}")
+        if self.shield_candidates < 0:
+            raise ConfigError(f"shield_candidates: must be >= 0, got {self.shield_candidates!r}")
         if self.batch_size < 2:
             # PPO normalises advantages within a minibatch: one sample has no spread
             # (SB3 asserts batch_size > 1).

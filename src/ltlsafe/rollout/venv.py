@@ -13,6 +13,9 @@ from __future__ import annotations
 import os
 from typing import Any
 
+import numpy as np
+from gymnasium import spaces
+
 from ltlsafe.config import TrainConfig, make_core
 from ltlsafe.errors import ConfigError
 
@@ -52,7 +55,7 @@ def build_layer(config: TrainConfig, core: Any) -> Any:
         lagrangian = LagrangeMultiplier(
             config.lagrangian_init, config.lagrangian_lr, config.cost_limit
         )
-    return ConstraintLayer(
+    layer = ConstraintLayer(
         compile_spec(config.resolved_spec),
         int(core.num_envs),
         mode=config.mode,
@@ -63,6 +66,35 @@ def build_layer(config: TrainConfig, core: Any) -> Any:
         product_obs=config.product_obs,
         label_names=tuple(core.label_names),
         spec=config.resolved_spec,
+    )
+    if layer.shield is not None and isinstance(core.single_action_space, spaces.Box):
+        # The layer calls shield.filter(actions, probs): the Box shield speaks the same.
+        layer.shield = box_shield(config, core, layer)  # type: ignore[assignment]
+    return layer
+
+
+def box_shield(config: TrainConfig, core: Any, layer: Any) -> Any:
+    """The :class:`~ltlsafe.safety.box_shield.BoxShield` of a ``Box``-action core."""
+    from ltlsafe.envs.generic.hooks import load_target
+    from ltlsafe.safety.box_shield import BoxShield
+
+    hooks = {
+        name: load_target(name, getattr(config, name).strip())
+        if getattr(config, name).strip()
+        else None
+        for name in ("shield_projection", "safe_action")
+    }
+    space = core.single_action_space
+    return BoxShield(
+        np.asarray(space.low).reshape(-1),
+        np.asarray(space.high).reshape(-1),
+        layer.shield.predict_labels,
+        layer.cost_monitor,
+        observe=getattr(core, "observe", None),
+        projection=hooks["shield_projection"],
+        safe_action=hooks["safe_action"],
+        candidates=config.shield_candidates,
+        seed=config.seed,
     )
 
 

@@ -253,7 +253,7 @@ class GymCore:
             actions: ``(R, m)`` or ``(R, K, m)`` candidates, one row per copy in ``rows``.
             rows: The copies the rows are for (default every copy, in order).
         """
-        a = np.asarray(actions, dtype=np.int64)
+        a = np.asarray(actions, dtype=np.float64 if self._box else np.int64)
         single = a.ndim == 2
         cand = a[:, None, :] if single else a
         idx = np.arange(self.num_envs) if rows is None else np.asarray(rows)

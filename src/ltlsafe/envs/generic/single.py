@@ -163,6 +163,7 @@ class Labelled(gymnasium.Wrapper):  # type: ignore[type-arg]
             else None
         )
         self.discrete = isinstance(env.action_space, spaces.Discrete)
+        self.box = isinstance(env.action_space, spaces.Box)  # continuous candidates stay float
         # Simulated copies get their own random state from this generator (reseeded with
         # each seeded reset): a deepcopy would otherwise carry the environment's generator,
         # and the "prediction" of a stochastic step would be its real outcome.
@@ -187,11 +188,15 @@ class Labelled(gymnasium.Wrapper):  # type: ignore[type-arg]
         return obs, reward, terminated, truncated, info
 
     def _action(self, candidate: np.ndarray) -> Any:
+        if self.box:
+            space = self.env.action_space
+            return np.asarray(candidate, dtype=space.dtype).reshape(space.shape)
         return int(candidate[0]) if self.discrete else np.asarray(candidate, dtype=np.int64)
 
     def ltlsafe_predict(self, candidates: np.ndarray) -> Any:
         """``{label: (K,) array}`` for candidates ``(K, m)``, or ``(error class, message)``."""
-        cand = np.asarray(candidates, dtype=np.int64).reshape(len(candidates), -1)
+        kind = np.float64 if self.box else np.int64
+        cand = np.asarray(candidates, dtype=kind).reshape(len(candidates), -1)
         try:
             if self.predictor == "own":
                 assert self.own_predict is not None
@@ -284,11 +289,15 @@ def _set_generator(env: gymnasium.Env[Any, Any], generator: np.random.Generator)
 
 
 def _probe_actions(space: Any, rng: np.random.Generator) -> list[Any]:
-    """Every Discrete action (at most 8, else 8 of them), or 8 MultiDiscrete vectors."""
+    """Every Discrete action (at most 8, else 8 of them), or 8 MultiDiscrete or Box vectors."""
     if isinstance(space, spaces.Discrete):
         n = int(space.n)
         chosen = range(n) if n <= 8 else rng.choice(n, size=8, replace=False)
         return [int(space.start) + int(a) for a in chosen]
+    if isinstance(space, spaces.Box):  # 8 points drawn within the (finite) bounds
+        low = np.where(np.isfinite(space.low), space.low, -1.0)
+        high = np.where(np.isfinite(space.high), space.high, 1.0)
+        return [rng.uniform(low, high).astype(space.dtype) for _ in range(8)]
     nvec = np.asarray(space.nvec).reshape(-1)
     return [rng.integers(0, nvec).astype(np.int64) for _ in range(8)]
 
