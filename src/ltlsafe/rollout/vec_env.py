@@ -27,7 +27,10 @@ from ltlsafe.safety.layer import ConstraintLayer, StepRecord
 
 
 def sub_action_counts(space: spaces.Space[Any]) -> np.ndarray:
-    """``nvec`` of a ``MultiDiscrete`` action space, ``[n]`` of a ``Discrete(n)``."""
+    """``nvec`` of a ``MultiDiscrete`` action space, ``[n]`` of a ``Discrete(n)``, and no
+    counts (an empty array) for a ``Box``: a continuous action has no finite set of values."""
+    if isinstance(space, spaces.Box):
+        return np.zeros(0, dtype=np.int64)
     if isinstance(space, spaces.Discrete):
         return np.asarray([int(space.n)], dtype=np.int64)
     return np.asarray(space.nvec, dtype=np.int64).reshape(-1)  # type: ignore[attr-defined]
@@ -56,15 +59,21 @@ class ConstrainedVecEnv(VecEnv):
         self.layer = layer
         self.shaping = shaping
         n = int(core.num_envs)
-        self.nvec = sub_action_counts(core.single_action_space)
+        space = core.single_action_space
+        self.nvec = sub_action_counts(space)
         # A Discrete core is shown to SB3 as Discrete (a Categorical policy); the layer and
         # the trajectories see its actions as one sub-action, shape (N, 1).
-        discrete = isinstance(core.single_action_space, spaces.Discrete)
+        discrete = isinstance(space, spaces.Discrete)
+        #: A ``Box`` core: actions are float32 rows of :attr:`action_dim` entries (flattened).
+        self.continuous = isinstance(space, spaces.Box)
+        self.action_dim = int(np.prod(space.shape)) if self.continuous else len(self.nvec)
+        self._action_dtype = np.float32 if self.continuous else np.int64
         self._base_seed = seed
         #: The SB3 policy whose probabilities break shield ties (see :meth:`set_policy`).
         self.policy: Any = None
-        self._actions = np.zeros((n, len(self.nvec)), dtype=np.int64)
+        self._actions = np.zeros((n, self.action_dim), dtype=self._action_dtype)
         self._last_obs: np.ndarray | None = None
+        self._mask: Any = None  # the SafeActionMask, made on first use
         #: The environment observation (without product augmentation) the next action sees.
         self.raw_obs = np.zeros((n,) + tuple(core.single_observation_space.shape), np.float32)
         #: What the last step produced (``None`` before the first step).
@@ -72,9 +81,17 @@ class ConstrainedVecEnv(VecEnv):
         #: Episodes finished since the last :meth:`drain_episodes` (SB3 ``episode`` dicts).
         self.finished: list[dict[str, float]] = []
         obs_space = layer.observation_space(core.single_observation_space)
-        action_space = (
-            spaces.Discrete(int(self.nvec[0])) if discrete else spaces.MultiDiscrete(self.nvec)
-        )
+        action_space: spaces.Space[Any]
+        if self.continuous:
+            action_space = spaces.Box(
+                np.asarray(space.low, np.float32).reshape(-1),
+                np.asarray(space.high, np.float32).reshape(-1),
+                dtype=np.float32,
+            )
+        elif discrete:
+            action_space = spaces.Discrete(int(self.nvec[0]))
+        else:
+            action_space = spaces.MultiDiscrete(self.nvec)
         super().__init__(n, obs_space, action_space)
 
     @property
@@ -115,7 +132,9 @@ class ConstrainedVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         """Store the actions of the next step."""
-        self._actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs, len(self.nvec))
+        self._actions = np.asarray(actions, dtype=self._action_dtype).reshape(
+            self.num_envs, self.action_dim
+        )
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         """Step all copies; returns SB3's ``(obs, rewards, dones, infos)``."""
@@ -170,8 +189,24 @@ class ConstrainedVecEnv(VecEnv):
         if callable(close):
             close()
 
+    def action_masks(self) -> np.ndarray:
+        """``(N, sum(nvec))`` bool: the sub-action values a masking learner may sample now.
+
+        In mode ``shield``, the shield's safe actions (:mod:`ltlsafe.safety.action_mask`);
+        otherwise every action. sb3-contrib's MaskablePPO reads them before each step.
+        """
+        if self.layer.shield is None:
+            return np.ones((self.num_envs, int(self.nvec.sum())), dtype=bool)
+        if self._mask is None:
+            from ltlsafe.safety.action_mask import SafeActionMask
+
+            self._mask = SafeActionMask(self.layer.shield)
+        return self._mask(self.num_envs)
+
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
         """Attributes of the copies: the core's attribute, repeated (``render_mode`` is None)."""
+        if attr_name == "action_masks":
+            return [self.action_masks for _ in self._get_indices(indices)]
         value = None if attr_name == "render_mode" else getattr(self.core, attr_name)
         return [value for _ in self._get_indices(indices)]
 
@@ -182,7 +217,11 @@ class ConstrainedVecEnv(VecEnv):
     def env_method(
         self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any
     ) -> list[Any]:
-        """Call a method of the core once per requested copy index."""
+        """Call a method of the core once per requested copy index (``action_masks``: the
+        rows of :meth:`action_masks`)."""
+        if method_name == "action_masks":
+            masks = self.action_masks()
+            return [masks[i] for i in self._get_indices(indices)]
         method = getattr(self.core, method_name)
         return [method(*args, **kwargs) for _ in self._get_indices(indices)]
 
