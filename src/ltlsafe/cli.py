@@ -24,6 +24,9 @@ COMMAND_MODULES = (
     "ltlsafe.experiments.commands",  # sweep, reproduce, report
 )
 
+#: Commands that never build an environment (they skip the MDP layer's import).
+LIGHT_COMMANDS = ("check", "explain")
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser with every available sub-command."""
@@ -46,6 +49,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if handler is None:
         parser.print_help()
         return 2
+    if args.command not in LIGHT_COMMANDS:
+        # The model-based shield's table is computed by the MDP layer, which the training
+        # layer cannot import: importing it registers the builder (docs/contracts.md).
+        importlib.import_module("ltlsafe.mdp.shield_table")
     try:
         return int(handler(args) or 0)
     except LtlsafeError as exc:

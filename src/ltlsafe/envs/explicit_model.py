@@ -269,6 +269,14 @@ class ExplicitTransitionModel:
         obs: np.ndarray = self._obs[np.asarray(states, dtype=np.int64)[:, 0]]
         return obs
 
+    def encode_core_states(self, raw: np.ndarray) -> np.ndarray:
+        """Indices of running states given as ``(B, 2)`` ``(state, steps taken)`` (a core's
+        ``model_states``); the step count is dropped when the model carries none."""
+        raw = np.asarray(raw, dtype=np.int64).reshape(-1, 2)
+        t = raw[:, 1] if self.horizon else np.zeros(len(raw), dtype=np.int64)
+        states = np.stack([raw[:, 0], t, np.full(len(raw), RUNNING)], axis=1)
+        return self.encode(states)
+
     def encode(self, states: np.ndarray) -> np.ndarray:
         """``(B, 3)`` → ``(B,)`` int64 indices (injective)."""
         st = np.asarray(states, dtype=np.int64)

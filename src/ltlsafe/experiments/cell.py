@@ -53,6 +53,7 @@ def run_cell(cell: Cell, run_dir: Path) -> dict[str, Any]:
     """Train, evaluate and verify ``cell`` in ``run_dir``; the flat metrics row."""
     import torch
 
+    import ltlsafe.mdp.shield_table  # noqa: F401  (registers the model shield's builder)
     from ltlsafe.train import TrainConfig, train
 
     torch.set_num_threads(1)

@@ -282,6 +282,8 @@ def train_chain(todo: Sequence[tuple[Cell, Path]]) -> dict[str, tuple[Any, float
     *shorter, (last, last_path) = todo
     points = [Checkpoint(TrainConfig.from_dict(c.config()), path) for c, path in shorter]
     start = time.perf_counter()
+    import ltlsafe.mdp.shield_table  # noqa: F401  (registers the model shield's builder)
+
     result = train(TrainConfig.from_dict(last.config()), last_path, checkpoints=points)
     total = time.perf_counter() - start
     setup = total - result.seconds

@@ -19,7 +19,14 @@ import scipy.sparse.linalg as spla
 from ltlsafe.errors import ConfigError
 from ltlsafe.mdp.product import ExplicitMDP, ProductMDP
 
-__all__ = ["TIE_TOL", "Solution", "reach_probability", "safe_actions", "solve"]
+__all__ = [
+    "TIE_TOL",
+    "Solution",
+    "reach_probability",
+    "reach_values",
+    "safe_actions",
+    "solve",
+]
 
 #: Two actions whose values differ by at most this are tied (values are returns, ~1..100).
 TIE_TOL = 1e-9
@@ -165,6 +172,17 @@ def reach_probability(
     mdp: ExplicitMDP, target: np.ndarray, allowed: np.ndarray, *, maximise: bool
 ) -> float:
     """Least or largest probability of reaching ``target`` over policies using ``allowed``."""
+    return float(mdp.initial @ reach_values(mdp, target, allowed, maximise=maximise))
+
+
+def reach_values(
+    mdp: ExplicitMDP, target: np.ndarray, allowed: np.ndarray, *, maximise: bool
+) -> np.ndarray:
+    """``(n,)`` least or largest probability of reaching ``target`` from each state.
+
+    Value iteration from below (``target`` 1, every other state 0), which converges to the
+    least fixpoint: the reachability value. A state with no allowed action counts 0.
+    """
     matrix = mdp.matrix()
     x = target.astype(np.float64)
     for _ in range(_MAX_REACH_SWEEPS):
@@ -176,7 +194,7 @@ def reach_probability(
             x = new
             break
         x = new
-    return float(mdp.initial @ x)
+    return x
 
 
 # ------------------------------------------------------------------ exact evaluation

@@ -126,6 +126,9 @@ class ConstraintLayer:
         label_names: The labels the environment produces; when given, an atom of the spec
             outside them is an error here rather than at the first step.
         spec: The spec text, for error messages.
+        shield_source: Builds the shield's allowed-set source from the layer's cost monitor
+            (the model-based shield, :mod:`ltlsafe.safety.model_shield`); ``None`` = the
+            one-step shield on ``predict_labels``.
     """
 
     def __init__(
@@ -141,6 +144,7 @@ class ConstraintLayer:
         product_obs: bool = False,
         label_names: Sequence[str] | None = None,
         spec: str = "",
+        shield_source: Callable[[CostMonitor], Any] | None = None,
     ) -> None:
         self.mode = check_mode(mode)
         if label_names is not None:
@@ -153,7 +157,8 @@ class ConstraintLayer:
         if mode == "shield":
             if nvec is None:
                 raise ConfigError("mode 'shield' needs the action space's sub-action counts (nvec)")
-            self.shield = Shield(nvec, predict_labels, self.cost_monitor)
+            source = None if shield_source is None else shield_source(self.cost_monitor)
+            self.shield = Shield(nvec, predict_labels, self.cost_monitor, source=source)
         self.product = ProductObservation(self.cost_monitor.n_states) if product_obs else None
         # One (fields, N) array, so a reset is one assignment; the dict holds its rows.
         self._totals_array = np.zeros((len(EPISODE_FIELDS), n))
@@ -162,6 +167,8 @@ class ConstraintLayer:
         #: Shield interventions and failures since the layer was made.
         self.total_interventions = 0
         self.total_failures = 0
+        #: The largest least-achievable risk at a model-shield failure (0 when none).
+        self.max_failure_risk = 0.0
 
     # --- observations ---------------------------------------------------------------------
 
@@ -200,6 +207,10 @@ class ConstraintLayer:
         result = self.shield.filter(a, probs)
         self.total_interventions += int(result.intervened.sum())
         self.total_failures += int(result.failed.sum())
+        if result.risk is not None and result.failed.any():
+            # The model shield's failures carry the least risk it could reach there.
+            worst = float(result.risk[result.failed].max())
+            self.max_failure_risk = max(self.max_failure_risk, worst)
         return result
 
     def after_step(
@@ -225,6 +236,8 @@ class ConstraintLayer:
             The :class:`StepRecord` of the step.
         """
         cost, verdict = self.cost_monitor.step(labels)
+        if self.shield is not None:
+            self.shield.observe(cost, verdict)
         env_reward = np.asarray(reward, dtype=np.float64)
         if self.penalty is not None:
             shaped = self.penalty.shape(env_reward, cost)
@@ -296,6 +309,8 @@ class ConstraintLayer:
             arrays = {k: np.asarray([v]) for k, v in labels.items()}
             cost_a, verdict_a = cm.step(arrays)
             violations, verdict = int(cost_a[0]), int(verdict_a[0])
+        if self.shield is not None and self.shield.source is not None:
+            self.shield.observe(np.asarray([violations]), np.asarray([verdict]))
         cost = float(violations)
         if self.penalty is not None:
             shaped = reward - self.penalty.coefficient * cost
@@ -333,12 +348,16 @@ class ConstraintLayer:
     def reset(self) -> None:
         """Start new episodes in every copy (monitor and episode totals)."""
         self.cost_monitor.reset()
+        if self.shield is not None:
+            self.shield.reset_where(np.ones(self.num_envs, dtype=bool))
         self._totals_array[:] = 0.0
         self._one_totals = [0.0] * len(EPISODE_FIELDS)
 
     def reset_where(self, mask: np.ndarray) -> None:
         """Start new episodes in the copies where ``mask`` is true (after the environment's reset)."""
         self.cost_monitor.reset_where(mask)
+        if self.shield is not None:
+            self.shield.reset_where(mask)
         self._totals_array[:, mask] = 0.0
         if mask.any():
             self._one_totals = [0.0] * len(EPISODE_FIELDS)

@@ -10,6 +10,11 @@ given, otherwise the first in a fixed order (sub-action offsets ``+1, +2, …`` 
 sub-action count, robots in index order). When no joint action is safe the proposed action is
 kept and a *shield failure* is recorded.
 
+Which actions are safe comes from one of two sources: the one-step check above, or an
+*allowed-set source* (``source``, :class:`~ltlsafe.safety.model_shield.ModelShield`: the
+model-based shield, whose allowed set is never empty and which reports its own failures).
+Candidate order and tie-break are the same for both.
+
 Everything is vectorised over copies and candidates: candidates at Hamming distance ``d`` are
 ``(a + Δ) mod nvec`` for the precomputed offset table ``Δ_d`` of offsets with exactly ``d``
 non-zero entries, so the whole check is a handful of numpy calls. The proposed actions are
@@ -22,6 +27,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -39,12 +45,16 @@ class ShieldResult:
     Attributes:
         actions: ``(N, m)`` actions to execute (the proposed ones where safe or hopeless).
         intervened: ``(N,)`` bool, the shield replaced the proposed action.
-        failed: ``(N,)`` bool, no safe action existed; the proposed action was kept.
+        failed: ``(N,)`` bool, no safe action existed; the proposed action was kept (the
+            model shield: no action met ``δ``; the least risky ones were allowed).
+        risk: ``(N,)`` the model shield's least achievable risk in each copy's state
+            (``None`` for the one-step shield).
     """
 
     actions: np.ndarray
     intervened: np.ndarray
     failed: np.ndarray
+    risk: np.ndarray | None = None
 
 
 def offset_tables(nvec: Sequence[int]) -> list[np.ndarray]:
@@ -74,6 +84,9 @@ class Shield:
         nvec: Sub-action counts (``MultiDiscrete.nvec``), e.g. ``[8, 8, 8]``.
         predict_labels: The environment's label predictor for candidate actions.
         monitor: The shared cost monitor (its current state is read, never changed).
+        source: An allowed-set source (``unsafe(candidates, rows)``, ``status()``,
+            ``observe(cost, verdict)``, ``reset_where(mask)``) used instead of the one-step
+            check; ``predict_labels`` is then not needed.
     """
 
     def __init__(
@@ -81,8 +94,10 @@ class Shield:
         nvec: Sequence[int] | np.ndarray,
         predict_labels: PredictLabels | None,
         monitor: CostMonitor,
+        source: Any = None,
     ) -> None:
-        if predict_labels is None:
+        self.source = source
+        if predict_labels is None and source is None:
             raise ConfigError(
                 "mode 'shield' needs the environment to predict the labels of candidate "
                 "actions (a predict_labels(actions) method, as the built-in batched cores "
@@ -101,11 +116,16 @@ class Shield:
         costs it a simulated step), only those copies are predicted; the others count as
         unsafe, which the caller ignores (they are not pending).
         """
-        if rows is None or not getattr(self.predict_labels, "predict_rows", False):
-            return self.monitor.peek(self.predict_labels(candidates))
+        if self.source is not None:
+            out_source: np.ndarray = self.source.unsafe(candidates, rows)
+            return out_source
+        predict = self.predict_labels
+        assert predict is not None  # checked at construction when there is no source
+        if rows is None or not getattr(predict, "predict_rows", False):
+            return self.monitor.peek(predict(candidates))
         out = np.ones(candidates.shape[:2], dtype=np.int64)
         if rows.size:
-            labels = self.predict_labels(candidates[rows], rows=rows)  # type: ignore[call-arg]
+            labels = predict(candidates[rows], rows=rows)  # type: ignore[call-arg]
             out[rows] = self.monitor.peek(labels, state=self.monitor.state[rows])
         return out
 
@@ -130,9 +150,12 @@ class Shield:
         n = a.shape[0]
         out = a.copy()
         intervened = np.zeros(n, dtype=bool)
+        failed, risk = np.zeros(n, dtype=bool), None
+        if self.source is not None:
+            failed, risk = self.source.status()
         unsafe = self._violations(a[:, None, :])[:, 0] > 0
         if not unsafe.any():
-            return ShieldResult(out, intervened, np.zeros(n, dtype=bool))
+            return ShieldResult(out, intervened, failed.copy(), risk)
         if callable(probs):
             probs = probs()
         logp = None
@@ -158,4 +181,14 @@ class Shield:
                 pending &= ~found
             if not pending.any():
                 break
-        return ShieldResult(out, intervened, pending)
+        return ShieldResult(out, intervened, pending | failed, risk)
+
+    def observe(self, cost: np.ndarray, verdict: np.ndarray) -> None:
+        """Tell the allowed-set source what the step counted (after the monitor stepped)."""
+        if self.source is not None:
+            self.source.observe(cost, verdict)
+
+    def reset_where(self, mask: np.ndarray) -> None:
+        """Tell the allowed-set source which copies start new episodes."""
+        if self.source is not None:
+            self.source.reset_where(mask)

@@ -28,6 +28,7 @@ from ltlsafe.envs.profile import EnvProfile, get_profile
 from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.safety.constraint import MODES
 from ltlsafe.safety.lagrangian import DEFAULT_COST_LIMIT, DEFAULT_INITIAL, DEFAULT_LR
+from ltlsafe.safety.model_shield import check_shield_kind
 
 #: The largest seed numpy's global generator (and so SB3's ``set_random_seed``) accepts.
 MAX_SEED = 2**32 - 1
@@ -145,6 +146,12 @@ class TrainConfig:
     tensorboard: bool = True
     """Write TensorBoard logs into the run's ``tb/`` folder (only when tensorboard is installed)."""
 
+    shield_kind: str = "one_step"
+    """Mode ``shield``: ``one_step`` (block actions whose next step would count a violation) or ``model`` (block actions whose least probability of a violation within the episode exceeds ``shield_delta``, from the environment's exact model)."""
+
+    shield_delta: float = 0.0
+    """``shield_kind: model``: the per-state risk bound δ in [0, 1]; 0 = the almost-sure safe region."""
+
     # --- construction -------------------------------------------------------------------
 
     @classmethod
@@ -248,6 +255,7 @@ class TrainConfig:
             raise ConfigError(
                 f"mode: unknown constraint mode {self.mode!r}{hint}; allowed: {', '.join(MODES)}"
             )
+        check_shield_kind(self.shield_kind, self.shield_delta)
         if self.shield_tiebreak not in ("policy", "fixed"):
             raise ConfigError(
                 f"shield_tiebreak: unknown value {self.shield_tiebreak!r}; allowed: policy, fixed"
@@ -346,7 +354,8 @@ class TrainConfig:
         try:
             labels = tuple(core.label_names)
             source = getattr(core, "label_source", None)
-            if self.mode == "shield" and getattr(core, "predict_labels", None) is None:
+            one_step = self.shield_kind == "one_step"
+            if self.mode == "shield" and one_step and getattr(core, "predict_labels", None) is None:
                 message = getattr(core, "no_predictor_message", None)
                 if message:
                     raise ConfigError(message)

@@ -153,13 +153,19 @@ def build_layer(config: TrainConfig, core: Any) -> Any:
     from ltlsafe.safety.layer import ConstraintLayer
     from ltlsafe.train.vec_env import sub_action_counts
 
+    monitor = compile_spec(config.resolved_spec)
+    source = None
+    if config.mode == "shield" and config.shield_kind == "model":
+        from ltlsafe.train.shield_source import model_shield_source
+
+        source = model_shield_source(config, core, monitor)
     lagrangian = None
     if config.mode == "lagrangian":
         lagrangian = LagrangeMultiplier(
             config.lagrangian_init, config.lagrangian_lr, config.cost_limit
         )
     return ConstraintLayer(
-        compile_spec(config.resolved_spec),
+        monitor,
         int(core.num_envs),
         mode=config.mode,
         penalty_coef=config.resolved_penalty_coef,
@@ -169,6 +175,7 @@ def build_layer(config: TrainConfig, core: Any) -> Any:
         product_obs=config.product_obs,
         label_names=tuple(core.label_names),
         spec=config.resolved_spec,
+        shield_source=source,
     )
 
 

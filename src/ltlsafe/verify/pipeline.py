@@ -428,7 +428,8 @@ def _induced_chain(
     backends: Sequence[str],
 ) -> tuple[Any, ChainReport]:
     """The exact induced DTMC of the run's policy and its report."""
-    from ltlsafe.verify.build.induced import InducedError, build_induced_dtmc, sb3_policy
+    from ltlsafe.verify.build.induced import InducedError
+    from ltlsafe.verify.build.run_chain import run_chain
 
     profile, config, run = facts.profile, facts.config, facts.run
     options = profile.core_options(config) if profile is not None else {}
@@ -440,44 +441,9 @@ def _induced_chain(
             f"P table or transition matrix, or a config model hook); this run's env is "
             f"{facts.env!r}"
         )
-    if config.get("product_obs") or config.get("mode") == "shield":
-        raise InducedError(
-            "--induced does not cover product_obs or shield runs (the policy then depends on "
-            "the monitor state); verify those from trajectories"
-        )
-    model = profile.make_model(options)
-    if getattr(model, "labels_follow_state", True) is False:
-        raise InducedError(
-            "--induced: the labelling gives transitions into the same model state different "
-            "labels (it reads the action or hidden state), and an induced chain labels "
-            "states; verify this run from trajectories"
-        )
     if deterministic is None:
         deterministic = bool(facts.metadata.get("deterministic", False))
-    if run.policy == "random":
-        n = len(model.actions)
-
-        def policy(obs: np.ndarray) -> np.ndarray:
-            return np.full((obs.shape[0], n), 1.0 / n)
-
-        deterministic = False
-    elif run.policy != "model":
-        policy = profile.make_policy(run.policy, options)  # scripted: its actions
-        deterministic = True
-    elif not run.model.is_file():
-        raise InducedError(f"run: {str(run.root)!r} has no model.zip for --induced")
-    else:
-        import torch
-
-        from ltlsafe.train.model_io import load_model
-
-        torch.set_num_threads(1)
-        sb3 = load_model(run.model)
-        policy = sb3_policy(sb3, model.actions, deterministic=deterministic)
-    result = build_induced_dtmc(
-        model, policy, rewards=profile.rewards, safety_labels=profile.safety_labels
-    )
-    result.info["deterministic"] = bool(deterministic)
+    result = run_chain(profile, config, run, str(facts.spec or ""), deterministic)
     values, seconds, skipped = _check_all(result.dtmc, checked, backends)
     return result.dtmc, ChainReport(result.info, values, seconds, skipped=skipped)
 

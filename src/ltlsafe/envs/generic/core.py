@@ -143,6 +143,7 @@ class GymCore:
         self._obs = np.zeros((n, *self.single_observation_space.shape), np.float32)
         self._next = self._obs.copy()  # first observations SB3's autoreset already made
         self._autoreset = np.zeros(n, dtype=bool)
+        self._t = np.zeros(n, dtype=np.int64)  # steps of each copy's episode (model_states)
         if self.predictor is not None:
             self.predict_labels = RowPredictor(self._predict_labels)
 
@@ -184,6 +185,7 @@ class GymCore:
     def _reset_one(self, i: int, seed: int | None) -> None:
         obs, _ = self.venv.env_method("reset", seed=seed, indices=[i])[0]
         self._obs[i] = obs
+        self._t[i] = 0
 
     def reset(self, seed: int | Sequence[int] | None = None) -> np.ndarray:
         """Reset every copy; an int seed ``s`` gives copy ``i`` the seed ``s + i``."""
@@ -204,12 +206,14 @@ class GymCore:
             else:
                 self._reset_one(int(i), None)
         self._autoreset[np.asarray(mask, dtype=bool)] = False
+        self._t[np.asarray(mask, dtype=bool)] = 0
         return self._obs.copy()
 
     def step(self, actions: np.ndarray) -> tuple[Any, ...]:
         """Step every copy (no autoreset for the caller: see the module docstring)."""
         acts = np.asarray(actions, dtype=np.int64).reshape(self.num_envs, -1)
         obs, reward, dones, infos = self.venv.step(acts[:, 0] if self._discrete else acts)
+        self._t += 1
         n = self.num_envs
         labels = {
             k: np.zeros(n, dtype=bool if self._boolean[k] else np.float64) for k in self.label_names
@@ -257,6 +261,22 @@ class GymCore:
                     out[name] = np.zeros(cand.shape[:2], dtype=np.asarray(values).dtype)
                 out[name][j] = values
         return {k: v[:, 0] for k, v in out.items()} if single else out
+
+    def model_states(self) -> np.ndarray:
+        """``(N, 2)`` int64 ``(model state, steps taken this episode)`` of every copy.
+
+        The model state is the environment's ``model_state()`` or ``env.unwrapped.s``
+        (:meth:`~ltlsafe.envs.generic.single.Labelled.ltlsafe_model_state`); the model
+        shield encodes the pair with ``ExplicitTransitionModel.encode_core_states``.
+        """
+        got = self.venv.env_method("ltlsafe_model_state")
+        out = np.zeros((self.num_envs, 2), dtype=np.int64)
+        for i, value in enumerate(got):
+            if isinstance(value, tuple):
+                _raise_remote(value)
+            out[i, 0] = value
+        out[:, 1] = self._t
+        return out
 
     def observe(self) -> np.ndarray:
         """The current observations (state unchanged)."""

@@ -186,6 +186,25 @@ class Labelled(gymnasium.Wrapper):  # type: ignore[type-arg]
             info[ERROR_KEY] = (type(exc).__name__, str(exc))
         return obs, reward, terminated, truncated, info
 
+    def ltlsafe_model_state(self) -> Any:
+        """The environment's state in its exact model (the model shield reads it).
+
+        An environment's own ``model_state()`` (any layer of the chain) gives it; else the
+        toy-text convention ``env.unwrapped.s``. Returns ``(error class, message)`` when
+        neither exists.
+        """
+        own = _find(self.env, "model_state")
+        if own is not None:
+            return int(own())
+        state = getattr(self.env.unwrapped, "s", None)
+        if state is None:
+            return (
+                "ConfigError",
+                "shield_kind: 'model' reads the environment's model state from "
+                "env.unwrapped.s or a model_state() method; this environment has neither",
+            )
+        return int(state)
+
     def _action(self, candidate: np.ndarray) -> Any:
         return int(candidate[0]) if self.discrete else np.asarray(candidate, dtype=np.int64)
 

@@ -207,6 +207,10 @@ class NuclearPlantCore:
         """``(N, 20)`` float32 observations of the current states."""
         return self.model.observation_batch(self._states)
 
+    def model_states(self) -> np.ndarray:
+        """``(N, 10)`` the copies' states in the exact model (the model shield reads them)."""
+        return self._states.copy()
+
     @property
     def states(self) -> np.ndarray:
         """A copy of the ``(N, 10)`` int8 model states (fields ``STATE_FIELDS``)."""
