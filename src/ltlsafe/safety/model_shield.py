@@ -121,9 +121,12 @@ class ModelShield:
         self.model_keys = model_keys
         #: ``(N,)`` a violation happened in the copy's current episode (part of the state).
         self.violated = np.zeros(monitor.num_envs, dtype=bool)
+        self._current: np.ndarray | None = None  # table rows of this step (one lookup)
 
     def _ids(self) -> np.ndarray:
-        return self.table.ids(self.model_keys(), self.monitor.state, self.violated)
+        if self._current is None:
+            self._current = self.table.ids(self.model_keys(), self.monitor.state, self.violated)
+        return self._current
 
     def unsafe(self, candidates: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
         """``(N, K)`` 1 where candidate ``(N, K, m)`` is not allowed, else 0."""
@@ -138,10 +141,12 @@ class ModelShield:
     def observe(self, cost: np.ndarray, verdict: np.ndarray) -> None:
         """Record the step's violations (after the monitor stepped)."""
         self.violated |= (np.asarray(cost) > 0) | (np.asarray(verdict) == Verdict.VIOLATED)
+        self._current = None  # the environment and the monitor have moved on
 
     def reset_where(self, mask: np.ndarray) -> None:
         """New episodes in the masked copies."""
         self.violated[np.asarray(mask, dtype=bool)] = False
+        self._current = None
 
 
 #: ``builder(model, monitor, delta) -> ShieldTable`` (registered by the MDP layer).

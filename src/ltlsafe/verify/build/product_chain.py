@@ -282,7 +282,9 @@ def build_product_chain(
         "policy_seconds": explorer.policy_seconds,
         "product": True,
         "product_obs": bool(product_obs),
-        "shield": None if shield is None else ("model" if isinstance(shield, ShieldTable) else shield),
+        "shield": None
+        if shield is None
+        else ("model" if isinstance(shield, ShieldTable) else shield),
     }
     states = np.concatenate([m[1] for m in meta])
     return InducedDTMC(dtmc, states, seconds, explorer.policy_seconds, info)

@@ -86,7 +86,11 @@ def run_chain(
     if config.get("mode") == "shield":
         shield = _shield_of(config, model, monitor)
     tiebreak = None
-    if shield is not None and sb3 is not None and config.get("shield_tiebreak", "policy") == "policy":
+    if (
+        shield is not None
+        and sb3 is not None
+        and config.get("shield_tiebreak", "policy") == "policy"
+    ):
         from ltlsafe.train.hooks import action_probabilities
 
         def tiebreak(obs: np.ndarray) -> Any:

@@ -1,0 +1,219 @@
+"""The product chain (model × monitor) of shielded policies, and the model-based shield.
+
+The chain is checked against the toolkit's other exact chain (no shield: the plain induced
+DTMC), against the runtime shield (Monte Carlo episodes through the constraint layer the
+runs use), and the model shield's guarantee (δ = 0: the safe region is invariant, so no
+episode violates) on the chain.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import ltlsafe.mdp  # noqa: F401  (registers the model shield's table builder)
+from ltlsafe.cli import main
+from ltlsafe.envs.profile import get_profile
+from ltlsafe.errors import ConfigError
+from ltlsafe.logic import compile as compile_ltl
+from ltlsafe.mdp.shield_table import build_shield_table
+from ltlsafe.safety.constraint import CostMonitor
+from ltlsafe.safety.model_shield import ModelShield
+from ltlsafe.safety.shield import Shield
+from ltlsafe.stats import describe_mean, proportion_ci
+from ltlsafe.train.config import TrainConfig
+from ltlsafe.train.run import build_venv
+from ltlsafe.train.shield_source import model_shield_source
+from ltlsafe.verify import check
+from ltlsafe.verify.build.induced import build_induced_dtmc
+from ltlsafe.verify.build.product_chain import build_product_chain
+
+LABELLING = "ltlsafe.envs.examples.toy_text:frozen_lake"
+SPEC = "G !hole"
+END = '("done" | "cut")'
+PROPS = ['P=? [F "violated"]', f'R{{"steps"}}=? [F {END}]', 'P=? [F "goal"]']
+
+
+def _model(**env_kwargs):
+    options = {"env_kwargs": env_kwargs, "labelling": LABELLING}
+    return get_profile("gym:FrozenLake-v1").make_model(options)
+
+
+def _uniform(obs: np.ndarray) -> np.ndarray:
+    return np.full((len(obs), 4), 0.25)
+
+
+def _values(chain) -> dict[str, float]:
+    return dict(zip(("violated", "steps", "goal"), check(chain, PROPS, backend="builtin")))
+
+
+def test_without_a_shield_the_product_chain_is_the_induced_chain() -> None:
+    model = _model()
+    plain = build_induced_dtmc(model, _uniform).dtmc
+    (p_hole, steps) = check(plain, ['P=? [F "hole"]', f'R{{"steps"}}=? [F {END}]'], "builtin")
+    product = build_product_chain(model, compile_ltl(SPEC), _uniform).dtmc
+    values = _values(product)
+    assert 0.5 < p_hole < 1.0
+    assert values["violated"] == pytest.approx(p_hole, abs=1e-12)  # G !hole: violated = hole
+    assert values["steps"] == pytest.approx(steps, abs=1e-9)
+    (cost,) = check(product, [f'R{{"cost"}}=? [F {END}]'], backend="builtin")
+    assert cost == pytest.approx(p_hole, abs=1e-12)  # one counted violation per fall
+
+
+def test_one_step_shield_is_exact_on_a_deterministic_lake_and_leaky_on_a_slippery_one() -> None:
+    monitor = compile_ltl(SPEC)
+    steady = _values(
+        build_product_chain(_model(is_slippery=False), monitor, _uniform, shield="one_step").dtmc
+    )
+    assert steady["violated"] == 0.0  # one step ahead is the whole future when moves are sure
+    assert steady["goal"] > 0.3
+    slippery = _model()
+    leaky = _values(build_product_chain(slippery, monitor, _uniform, shield="one_step").dtmc)
+    assert leaky["violated"] > 0.3  # a slip after a "safe" step still falls in
+    table = build_shield_table(slippery, monitor, 0.0)
+    safe = _values(build_product_chain(slippery, monitor, _uniform, shield=table).dtmc)
+    assert safe["violated"] == 0.0
+
+
+@pytest.mark.parametrize("map_name", ["4x4", "8x8"])
+def test_model_shield_with_delta_zero_keeps_the_chain_in_the_safe_region(map_name: str) -> None:
+    model, monitor = _model(map_name=map_name), compile_ltl(SPEC)
+    table = build_shield_table(model, monitor, 0.0)
+    assert table.info["initial_risk"] == 0.0  # both lakes have an almost-surely safe strategy
+    assert table.info["hopeless_states"] > 0  # ... and states where a fall is unavoidable
+    result = build_product_chain(model, monitor, _uniform, shield=table)
+    assert _values(result.dtmc)["violated"] == 0.0
+    keys = result.dtmc.state_keys  # (model state, monitor state, violated)
+    ids = table.ids(model.encode(keys[:, :3]), keys[:, 3:-1], keys[:, -1].astype(bool))
+    assert not table.hopeless[ids].any()  # the safe region is invariant: never left
+    (failures,) = check(result.dtmc, [f'R{{"shield_failures"}}=? [F {END}]'], "builtin")
+    assert failures == 0.0
+
+
+def test_model_shield_only_executes_allowed_actions_and_falls_back_to_the_least_risky() -> None:
+    model, monitor = _model(map_name="8x8"), compile_ltl(SPEC)
+    table = build_shield_table(model, monitor, 0.05)
+    live = np.flatnonzero(~table.hopeless)
+    assert (table.risk[live][table.allowed[live]] <= 0.05 + 1e-9).all()
+    hopeless = np.flatnonzero(table.hopeless)
+    least = table.risk[hopeless] <= table.least[hopeless, None] + 1e-12
+    assert np.array_equal(table.allowed[hopeless], least)  # the fallback rule
+    # Every state of the table, every proposal: the runtime shield executes an allowed action.
+    rows = np.repeat(np.arange(len(table.keys)), 4)
+    proposals = np.tile(np.arange(4), len(table.keys))[:, None]
+    cm = CostMonitor(monitor, len(rows))
+    span = table.span
+    cm.state = ((table.keys[rows] % span) // 2)[:, None].astype(np.int32)
+    source = ModelShield(table, cm, lambda: table.keys[rows] // span)
+    source.violated = (table.keys[rows] % 2).astype(bool)
+    result = Shield([4], None, cm, source=source).filter(proposals)
+    assert table.allowed[rows, result.actions[:, 0]].all()
+    assert np.array_equal(result.failed, table.hopeless[rows])
+    assert np.array_equal(result.intervened, ~table.allowed[rows, proposals[:, 0]])
+
+
+def test_delta_bounds_each_decision_not_the_episode() -> None:
+    """δ > 0 is a per-state bound; the chain reports the episode-level value, which can exceed it."""
+    model, monitor = _model(map_name="8x8"), compile_ltl(SPEC)
+    table = build_shield_table(model, monitor, 0.05)
+    episode = _values(build_product_chain(model, monitor, _uniform, shield=table).dtmc)
+    assert episode["violated"] > 0.05  # several risks of at most 0.05 each, one episode
+    unshielded = _values(build_product_chain(model, monitor, _uniform).dtmc)
+    assert episode["violated"] < unshielded["violated"]
+
+
+def _runtime_episodes(config: TrainConfig, episodes: int) -> list[dict[str, float]]:
+    """Episodes of uniformly random proposals through the runtime constraint layer."""
+    venv = build_venv(config, num_envs=16, seed=3)
+    venv.reset()
+    rng = np.random.default_rng(5)
+    out: list[dict[str, float]] = []
+    while len(out) < episodes:
+        venv.step_async(rng.integers(4, size=16))
+        venv.step_wait()
+        out += venv.drain_episodes()
+    return out[:episodes]
+
+
+def test_runtime_model_shield_matches_its_product_chain() -> None:
+    config = TrainConfig.from_dict(
+        {
+            "env": "gym:FrozenLake-v1",
+            "labelling": LABELLING,
+            "spec": SPEC,
+            "mode": "shield",
+            "shield_kind": "model",
+            "shield_delta": 0.05,
+            "n_envs": 16,
+            "n_steps": 8,
+            "batch_size": 16,
+        }
+    )
+    model, monitor = _model(), compile_ltl(SPEC)
+    table = build_shield_table(model, monitor, 0.05)
+    exact = _values(build_product_chain(model, monitor, _uniform, shield=table).dtmc)
+    episodes = _runtime_episodes(config, 1000)
+    violated = int(sum(e["violated"] for e in episodes))
+    ci = proportion_ci(violated, len(episodes))
+    assert 0.05 < exact["violated"] < 0.3
+    assert ci.low <= exact["violated"] <= ci.high, (exact, ci)
+    low, high = describe_mean([e["l"] for e in episodes])["ci95"]
+    assert low <= exact["steps"] <= high, (exact, low, high)
+
+
+def test_model_shield_needs_a_model_and_a_state_hook() -> None:
+    config = SimpleNamespace(
+        env="gym:CartPole-v1",
+        profile=SimpleNamespace(model_available=lambda options: False),
+        core_options={},
+    )
+    monitor = compile_ltl(SPEC)
+    with pytest.raises(ConfigError, match="shield_kind: 'model' needs an environment with an"):
+        model_shield_source(config, SimpleNamespace(model_states=lambda: None), monitor)
+    with pytest.raises(ConfigError, match="model_states"):
+        model_shield_source(config, object(), monitor)
+
+
+def test_shield_kind_and_delta_are_validated() -> None:
+    base = {"env": "gym:FrozenLake-v1", "labelling": LABELLING, "spec": SPEC}
+    with pytest.raises(ConfigError, match="shield_kind: unknown value 'deep'"):
+        TrainConfig.from_dict({**base, "shield_kind": "deep"})
+    with pytest.raises(ConfigError, match=r"shield_delta: must lie in \[0, 1\]"):
+        TrainConfig.from_dict({**base, "shield_delta": 1.5})
+
+
+TRAIN = {
+    "env": "gym:FrozenLake-v1",
+    "labelling": LABELLING,
+    "spec": SPEC,
+    "mode": "shield",
+    "shield_kind": "model",
+    "shield_delta": 0.05,
+    "total_timesteps": 256,
+    "n_envs": 2,
+    "n_steps": 64,
+    "batch_size": 64,
+    "n_epochs": 1,
+    "progress_bar": False,
+    "tensorboard": False,
+}
+
+
+@pytest.mark.slow
+def test_shield_run_verified_exactly_inside_the_monte_carlo_intervals(tmp_path: Path) -> None:
+    run = tmp_path / "shielded"
+    sets = [a for k, v in TRAIN.items() for a in ("--set", f"{k}={json.dumps(v)}")]
+    assert main(["train", "--out", str(run), *sets]) == 0
+    assert main(["evaluate", str(run), "--episodes", "600", "--stochastic"]) == 0
+    assert main(["verify", str(run), "--induced", "--backend", "builtin"]) == 0
+    report = json.loads((run / "verify.json").read_text())
+    assert report["induced"]["dtmc"]["product"] is True
+    assert report["induced"]["dtmc"]["shield"] == "model"
+    for name in ("no_violation", "steps"):
+        entry = report["results"][name]
+        exact, mc = entry["induced"]["builtin"], entry["mc"]
+        assert mc["low"] <= exact <= mc["high"], (name, exact, mc)
