@@ -42,13 +42,13 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol
 
 import numpy as np
 import scipy.sparse as sp
 
 from ltlsafe.errors import LtlsafeError
-from ltlsafe.mdp.model import SuccessorBatch, TransitionModel
+from ltlsafe.mdp.model import TransitionModel
 from ltlsafe.verify.model.dtmc import DTMC
 
 #: Largest model index space given a dense state-id table (8 bytes per index).
