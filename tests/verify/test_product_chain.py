@@ -126,6 +126,45 @@ def test_delta_bounds_each_decision_not_the_episode() -> None:
     assert episode["violated"] < unshielded["violated"]
 
 
+def test_product_obs_policy_reads_the_monitor_one_hot() -> None:
+    """A policy trained with product_obs sees the observation and the monitor state one-hot."""
+    model = _model()
+    monitor = compile_ltl("G !hole & F goal")
+    width = 16 + sum(monitor.n_states)
+    seen: list[np.ndarray] = []
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        seen.append(obs)
+        assert obs.shape[1] == width
+        # Go right until the monitor has moved on, then down: the action reads the one-hot.
+        moved = obs[:, 16:].argmax(axis=1) > 0
+        return np.where(moved, 1, 2)[:, None].astype(np.int64)
+
+    result = build_product_chain(model, monitor, policy, product_obs=True)
+    hot = np.concatenate(seen)[:, 16:]
+    assert np.allclose(hot.sum(axis=1), len(monitor.n_states))  # one 1 per automaton
+    (p_violated,) = check(result.dtmc, ['P=? [F "violated"]'], backend="builtin")
+    assert 0.0 < p_violated <= 1.0
+
+
+def test_nuclear_model_shield_never_violates() -> None:
+    profile = get_profile("nuclear")
+    model = profile.make_model(
+        profile.core_options({"env": "nuclear", "env_options": {"layout": "hub"}})
+    )
+    monitor = compile_ltl("G !exceed")
+    table = build_shield_table(model, monitor, 0.0)
+    n = len(model.actions)
+    unshielded = build_product_chain(model, monitor, lambda o: np.full((len(o), n), 1.0 / n))
+    shielded = build_product_chain(
+        model, monitor, lambda o: np.full((len(o), n), 1.0 / n), shield=table
+    )
+    (before,) = check(unshielded.dtmc, ['P=? [F "violated"]'], backend="builtin")
+    (after, done) = check(shielded.dtmc, ['P=? [F "violated"]', 'P=? [F "done"]'], "builtin")
+    assert before > 0.5 and after == 0.0
+    assert done == pytest.approx(1.0)  # the shield still lets the patrol finish
+
+
 def _runtime_episodes(config: TrainConfig, episodes: int) -> list[dict[str, float]]:
     """Episodes of uniformly random proposals through the runtime constraint layer."""
     venv = build_venv(config, num_envs=16, seed=3)

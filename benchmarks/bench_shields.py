@@ -1,0 +1,194 @@
+"""Shields side by side, and the model shield's construction time against the product's size.
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_shields.py construction
+    OMP_NUM_THREADS=1 python benchmarks/bench_shields.py arms --out /tmp/shield_arms
+
+``construction``: :func:`ltlsafe.mdp.shield_table.build_shield_table` (product exploration,
+value iteration, allowed sets) on FrozenLake maps of growing size and on the Nuclear Plant.
+``arms``: on FrozenLake 8x8 (slippery) and the Nuclear Plant (hub), trains PPO arms — none,
+penalty, the one-step shield (where it is valid), the model shield with δ = 0 and δ = 0.05 —
+on a small budget, evaluates each (Monte Carlo) and builds its exact product chain
+(``verify --induced``'s chain), beside ``ltlsafe optimal``'s references.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+from gymnasium.envs.toy_text.frozen_lake import generate_random_map
+
+import ltlsafe.mdp  # noqa: F401  (registers the model shield's builder)
+from ltlsafe.envs.profile import get_profile
+from ltlsafe.logic import compile as compile_ltl
+from ltlsafe.mdp.shield_table import build_shield_table
+
+LABELLING = "ltlsafe.envs.examples.toy_text:frozen_lake"
+END = '("done" | "cut")'
+
+
+def construction() -> None:
+    """Print a markdown table: product states, build seconds (explore + solve)."""
+    gym.make("FrozenLake-v1")  # registers the id
+    lakes: list[tuple[str, dict[str, Any]]] = [
+        ("FrozenLake 4x4", {}),
+        ("FrozenLake 8x8", {"map_name": "8x8"}),
+    ]
+    for size in (12, 16, 24, 32):
+        lakes.append(
+            (
+                f"FrozenLake {size}x{size} (random map)",
+                {"desc": generate_random_map(size, seed=size)},
+            )
+        )
+    print("| model | δ | product states | explore s | solve s | total s |")
+    print("|---|---:|---:|---:|---:|---:|")
+    rows: list[tuple[str, Any, str]] = []
+    fl = get_profile("gym:FrozenLake-v1")
+    for name, kwargs in lakes:
+        opts = {"env_kwargs": kwargs, "labelling": LABELLING}
+        rows.append((name, fl.make_model(opts), "G !hole"))
+    nuclear = get_profile("nuclear")
+    for layout in ("default", "hub"):
+        options = {} if layout == "default" else {"layout": "hub"}
+        model = nuclear.make_model(nuclear.core_options({"env": "nuclear", "env_options": options}))
+        rows.append((f"Nuclear Plant ({layout})", model, "G !exceed"))
+    for name, model, spec in rows:
+        for delta in (0.0, 0.05):
+            t0 = time.perf_counter()
+            table = build_shield_table(model, compile_ltl(spec), delta)
+            total = time.perf_counter() - t0
+            info = table.info
+            print(
+                f"| {name} | {delta} | {info['product_states']:,} | {info['explore_seconds']:.2f} "
+                f"| {info['solve_seconds']:.2f} | {total:.2f} |"
+            )
+
+
+FROZEN = {
+    "env": "gym:FrozenLake-v1",
+    "env_kwargs": {"map_name": "8x8"},
+    "labelling": LABELLING,
+    "spec": "G !hole",
+    "total_timesteps": 30_000,
+    "n_envs": 8,
+    "n_steps": 128,
+    "batch_size": 256,
+    "n_epochs": 5,
+    "gamma": 0.99,
+    "ent_coef": 0.01,
+    "learning_rate": 0.001,
+    "penalty_coef": 1.0,
+    "progress_bar": False,
+    "tensorboard": False,
+}
+NUCLEAR = {
+    "env": "nuclear",
+    "env_options": {"layout": "hub"},
+    "spec": "G !exceed",
+    "penalty_coef": 5.0,
+    "total_timesteps": 40_000,
+    "learning_rate": 0.0006,
+    "n_envs": 16,
+    "n_steps": 64,
+    "batch_size": 256,
+    "n_epochs": 10,
+    "progress_bar": False,
+    "tensorboard": False,
+}
+ARMS = {
+    "none": {"mode": "none"},
+    "penalty": {"mode": "penalty"},
+    "one_step": {"mode": "shield", "shield_kind": "one_step"},
+    "model_0": {"mode": "shield", "shield_kind": "model", "shield_delta": 0.0},
+    "model_0.05": {"mode": "shield", "shield_kind": "model", "shield_delta": 0.05},
+}
+
+
+def _arm(base: dict[str, Any], arm: str, out: Path, episodes: int) -> dict[str, Any]:
+    from ltlsafe.rundir import RunDir
+    from ltlsafe.train.config import TrainConfig
+    from ltlsafe.train.evaluate import evaluate
+    from ltlsafe.train.run import train
+    from ltlsafe.verify import check
+    from ltlsafe.verify.build.run_chain import run_chain
+
+    config = TrainConfig.from_dict({**base, **ARMS[arm]})
+    run_dir = out / f"{base['env'].replace(':', '_')}_{arm}"
+    t0 = time.perf_counter()
+    train(config, run_dir, force=True)
+    t_train = time.perf_counter() - t0
+    summary = evaluate(run_dir, episodes=episodes, deterministic=True, seed=10_000)
+    t_eval = time.perf_counter() - t0 - t_train
+    profile = config.profile
+    chain = run_chain(
+        profile, config.to_dict(), RunDir(run_dir), config.resolved_spec, True, product=True
+    )
+    goal = 'P=? [F "goal"]' if "gym" in config.env else 'P=? [F "done"]'
+    props = ['P=? [F "violated"]', goal, f'R{{"steps"}}=? [F {END}]']
+    if config.mode == "shield":
+        props.append(f'R{{"shield_failures"}}=? [F {END}]')
+    values = check(chain.dtmc, props, backend="builtin")
+    t_chain = time.perf_counter() - t0 - t_train - t_eval
+
+    def ci(block: dict[str, Any]) -> list[float]:
+        return [
+            round(float(v), 4) for v in block.get("ci95", [block.get("low"), block.get("high")])
+        ]
+
+    metrics = summary.get("metrics", summary)
+    return {
+        "arm": arm,
+        "exact": dict(zip(["p_violation", "p_goal", "steps", "failures"], values)),
+        "mc": {
+            "p_violation": (metrics["violation_rate"]["rate"], ci(metrics["violation_rate"])),
+            "reward": (metrics["episode_reward"]["mean"], ci(metrics["episode_reward"])),
+            "completion": (metrics["completion_rate"]["rate"], ci(metrics["completion_rate"])),
+            "steps": (metrics["steps"]["mean"], ci(metrics["steps"])),
+            "failures": metrics["shield_failures_per_episode"]["mean"],
+        },
+        "chain_states": chain.info["states"],
+        "seconds": {"train": t_train, "evaluate": t_eval, "chain": t_chain},
+    }
+
+
+def arms(out: Path, episodes: int, which: list[str]) -> None:
+    """Train, evaluate and verify every arm; print JSON lines and the optimal references."""
+    from ltlsafe.verify.optimal import optimal_references
+
+    out.mkdir(parents=True, exist_ok=True)
+    for name, base, arm_names in (
+        ("frozen8", FROZEN, ["none", "penalty", "model_0", "model_0.05"]),
+        ("nuclear_hub", NUCLEAR, ["none", "penalty", "one_step", "model_0", "model_0.05"]),
+    ):
+        if which and name not in which:
+            continue
+        refs = optimal_references({**base, "gamma": base.get("gamma", 0.95)})
+        print(json.dumps({"env": name, "optimal": refs}, default=str), flush=True)
+        for arm in arm_names:
+            print(
+                json.dumps({"env": name, **_arm(base, arm, out, episodes)}, default=str), flush=True
+            )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="what", required=True)
+    sub.add_parser("construction")
+    p = sub.add_parser("arms")
+    p.add_argument("--out", type=Path, default=Path("/tmp/shield_arms"))
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--only", action="append", default=[], help="frozen8 or nuclear_hub")
+    args = parser.parse_args()
+    if args.what == "construction":
+        construction()
+    else:
+        arms(args.out, args.episodes, args.only)
+
+
+if __name__ == "__main__":
+    main()
