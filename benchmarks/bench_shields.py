@@ -109,6 +109,29 @@ ARMS = {
 }
 
 
+def _props(config: Any) -> list[str]:
+    """P(violation), P(goal or done), E[steps], E[shield failures] within the episode.
+
+    A toy-text model carries its step limit, so unbounded properties are within it; the
+    Nuclear Plant's model has none, so its properties are bounded by the core's max_steps
+    (the sampled episodes are cut there).
+    """
+    if "gym" in config.env:
+        return [
+            'P=? [F "violated"]',
+            'P=? [F "goal"]',
+            f'R{{"steps"}}=? [F {END}]',
+            f'R{{"shield_failures"}}=? [F {END}]',
+        ]
+    k = config.horizon
+    return [
+        f'P=? [F<={k} "violated"]',
+        f'P=? [F<={k} "done"]',
+        f'R{{"steps"}}=? [C<={k}]',
+        f'R{{"shield_failures"}}=? [C<={k}]',
+    ]
+
+
 def _arm(base: dict[str, Any], arm: str, out: Path, episodes: int) -> dict[str, Any]:
     from ltlsafe.rundir import RunDir
     from ltlsafe.train.config import TrainConfig
@@ -128,11 +151,8 @@ def _arm(base: dict[str, Any], arm: str, out: Path, episodes: int) -> dict[str, 
     chain = run_chain(
         profile, config.to_dict(), RunDir(run_dir), config.resolved_spec, True, product=True
     )
-    goal = 'P=? [F "goal"]' if "gym" in config.env else 'P=? [F "done"]'
-    props = ['P=? [F "violated"]', goal, f'R{{"steps"}}=? [F {END}]']
-    if config.mode == "shield":
-        props.append(f'R{{"shield_failures"}}=? [F {END}]')
-    values = check(chain.dtmc, props, backend="builtin")
+    props = _props(config)
+    values = check(chain.dtmc, props if config.mode == "shield" else props[:3], backend="builtin")
     t_chain = time.perf_counter() - t0 - t_train - t_eval
 
     def ci(block: dict[str, Any]) -> list[float]:
