@@ -29,8 +29,9 @@ from ltlsafe.train.config import TrainConfig
 from ltlsafe.train.run import build_venv
 from ltlsafe.train.shield_source import model_shield_source
 from ltlsafe.verify import check
-from ltlsafe.verify.build.induced import build_induced_dtmc
+from ltlsafe.verify.build.induced import InducedError, build_induced_dtmc
 from ltlsafe.verify.build.product_chain import build_product_chain
+from ltlsafe.verify.build.run_chain import _shield_of
 
 LABELLING = "ltlsafe.envs.examples.toy_text:frozen_lake"
 SPEC = "G !hole"
@@ -223,6 +224,42 @@ def test_shield_kind_and_delta_are_validated() -> None:
         TrainConfig.from_dict({**base, "shield_kind": "deep"})
     with pytest.raises(ConfigError, match=r"shield_delta: must lie in \[0, 1\]"):
         TrainConfig.from_dict({**base, "shield_delta": 1.5})
+
+
+ONE_STEP = {
+    "env": "gym:FrozenLake-v1",
+    "env_kwargs": {"is_slippery": False},
+    "labelling": LABELLING,
+    "spec": SPEC,
+    "mode": "shield",
+    "shield_simulate": True,
+    "total_timesteps": 128,
+    "n_envs": 2,
+    "n_steps": 64,
+    "batch_size": 64,
+    "n_epochs": 1,
+    "progress_bar": False,
+    "tensorboard": False,
+}
+
+
+def test_one_step_shield_run_on_a_deterministic_lake_is_verified_violation_free(
+    tmp_path: Path,
+) -> None:
+    run = tmp_path / "steady"
+    sets = [a for k, v in ONE_STEP.items() for a in ("--set", f"{k}={json.dumps(v)}")]
+    assert main(["train", "--out", str(run), *sets]) == 0
+    assert main(["evaluate", str(run), "--episodes", "20", "--stochastic"]) == 0
+    assert main(["verify", str(run), "--induced", "--backend", "builtin"]) == 0
+    report = json.loads((run / "verify.json").read_text())
+    assert report["induced"]["dtmc"]["shield"] == "one_step"
+    assert report["results"]["no_violation"]["induced"]["builtin"] == 1.0  # exactly
+
+
+def test_a_simulating_shield_on_a_stochastic_lake_is_refused() -> None:
+    with pytest.raises(InducedError, match="shield_simulate"):
+        _shield_of({"shield_simulate": True}, _model(), compile_ltl(SPEC))
+    assert _shield_of({"shield_simulate": True}, _model(is_slippery=False), None) == "one_step"
 
 
 TRAIN = {

@@ -278,8 +278,10 @@ def build_product_chain(
     info = {
         "states": table.count,
         "transitions": dtmc.n_transitions,
+        "terminal_states": int(sum(len(t) for t in parts.terminal)),
         "build_seconds": seconds,
         "policy_seconds": explorer.policy_seconds,
+        "states_per_second": table.count / seconds if seconds > 0 else float("inf"),
         "product": True,
         "product_obs": bool(product_obs),
         "shield": None
