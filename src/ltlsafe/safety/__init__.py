@@ -5,6 +5,8 @@
 * :mod:`~ltlsafe.safety.penalty` — ``penalty``: reward − coefficient × cost;
 * :mod:`~ltlsafe.safety.lagrangian` — ``lagrangian``: a learned λ ≥ 0 against a cost limit;
 * :mod:`~ltlsafe.safety.shield` — ``shield``: unsafe actions replaced by the closest safe one;
+* :mod:`~ltlsafe.safety.model_shield` — the model-based shield's allowed sets (``shield_kind:
+  model``), computed from the product MDP by :mod:`ltlsafe.mdp.shield_table`;
 * :mod:`~ltlsafe.safety.product` — the automaton state appended to the observation;
 * :mod:`~ltlsafe.safety.wrappers` — :class:`LTLConstraint`, all of it as a
   ``gymnasium.Wrapper`` for any single environment and a labelling function.
