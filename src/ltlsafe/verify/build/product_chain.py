@@ -15,8 +15,9 @@ each product state:
    same tie-break by the policy's per-sub-action probabilities when the run breaks ties
    that way), with the copy's monitor state; the one-step shield predicts a candidate's
    labels as the worst case over the model's outcomes (a label is on if some outcome of
-   positive probability has it — what the built-in cores' ``predict_labels`` return, and
-   what simulation gives on a deterministic environment); the model shield reads its table;
+   positive probability has it, a numeric signal its least value — what the built-in
+   cores' ``predict_labels`` return, and what simulation gives on a deterministic
+   environment); the model shield reads its table;
 3. each outcome of the executed action steps the monitor on the outcome's labels; the
    episode's end (a model-terminal state) takes the monitor's final verdict (``truncated``
    when the model reports ``cut``), as the layer does at run time.
@@ -128,11 +129,15 @@ class _ProductExplorer:
                 np.repeat(states, k, axis=0), candidates.reshape(r * k, -1)
             )
             possible = np.asarray(out.probs) > 0
-            return {
-                name: np.any(np.asarray(v, dtype=bool) & possible, axis=1).reshape(r, k)
-                for name, v in out.labels.items()
-                if np.asarray(v).dtype.kind == "b"
-            }
+            labels: dict[str, np.ndarray] = {}
+            for name, v in out.labels.items():
+                values = np.asarray(v)
+                if values.dtype.kind == "b":  # on if on in some possible outcome
+                    labels[name] = np.any(values & possible, axis=1).reshape(r, k)
+                else:  # a signal: its least value over the possible outcomes
+                    least = np.where(possible, values.astype(np.float64), np.inf).min(axis=1)
+                    labels[name] = least.reshape(r, k)
+            return labels
 
         return predict
 
