@@ -205,6 +205,48 @@ def test_runtime_model_shield_matches_its_product_chain() -> None:
     assert low <= exact["steps"] <= high, (exact, low, high)
 
 
+def test_runtime_nuclear_model_shield_matches_its_product_chain() -> None:
+    """The Nuclear Plant core cuts episodes at max_steps; its model does not: bounded values."""
+    config = TrainConfig.from_dict(
+        {
+            "env": "nuclear",
+            "env_options": {"layout": "hub"},
+            "spec": "G !exceed",
+            "mode": "shield",
+            "shield_kind": "model",
+            "n_envs": 16,
+            "n_steps": 8,
+            "batch_size": 16,
+        }
+    )
+    profile = config.profile
+    model = profile.make_model(config.core_options)
+    monitor = compile_ltl("G !exceed")
+    table = build_shield_table(model, monitor, 0.0)
+    n = len(model.actions)
+    chain = build_product_chain(
+        model, monitor, lambda o: np.full((len(o), n), 1.0 / n), shield=table
+    ).dtmc
+    props = ['P=? [F<=200 "violated"]', 'P=? [F<=199 "done"]', 'R{"steps"}=? [C<=200]']
+    violated, done, steps = check(chain, props, backend="builtin")
+    venv = build_venv(config, num_envs=16, seed=3)
+    venv.reset()
+    rng = np.random.default_rng(5)
+    episodes: list[dict[str, float]] = []
+    while len(episodes) < 800:
+        venv.step_async(rng.integers(5, size=(16, 2)))
+        venv.step_wait()
+        episodes += venv.drain_episodes()
+    episodes = episodes[:800]
+    assert violated == 0.0 and sum(e["violated"] for e in episodes) == 0
+    finished = sum(e["l"] < 200 for e in episodes)  # done at step k ≤ 199: F<=199
+    ci = proportion_ci(int(finished), len(episodes))
+    assert 0.05 < done < 0.95
+    assert ci.low <= done <= ci.high, (done, ci)
+    low, high = describe_mean([e["l"] for e in episodes])["ci95"]
+    assert low <= steps <= high, (steps, low, high)
+
+
 def test_model_shield_needs_a_model_and_a_state_hook() -> None:
     config = SimpleNamespace(
         env="gym:CartPole-v1",

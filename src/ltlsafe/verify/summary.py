@@ -77,9 +77,18 @@ def format_summary(report: Any) -> str:
     lines += format_consistency(getattr(report, "consistency", None) or {})
     if report.induced is not None:
         i = report.induced.dtmc
+        # A shield or product_obs run's chain is the product with the monitor (say which).
+        kind = ""
+        if i.get("product"):
+            shield = i.get("shield")
+            kind = (
+                f" (product with the monitor, {shield} shield)"
+                if shield
+                else " (product with the monitor)"
+            )
         lines.append(
-            f"induced DTMC: {i['states']} states, {i['transitions']} transitions, built in "
-            f"{i['build_seconds']:.2f} s"
+            f"induced DTMC{kind}: {i['states']} states, {i['transitions']} transitions, built "
+            f"in {i['build_seconds']:.2f} s"
         )
     interval = report.trajectory.interval or {}
     for name, reason in (interval.get("not_converged") or {}).items():
