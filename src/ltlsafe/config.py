@@ -32,6 +32,7 @@ from ltlsafe.learners import ROLLOUT_FIELDS, check_fields, check_support, get_al
 from ltlsafe.limits import check_copies, check_rollout
 from ltlsafe.safety.constraint import MODES
 from ltlsafe.safety.lagrangian import DEFAULT_COST_LIMIT, DEFAULT_INITIAL, DEFAULT_LR
+from ltlsafe.safety.model_shield import check_shield_kind
 from ltlsafe.yamlfile import load_yaml
 
 #: The largest seed numpy's global generator (and so SB3's ``set_random_seed``) accepts.
@@ -169,6 +170,12 @@ class TrainConfig:
     shield_candidates: int = 32
     """Box actions in mode ``shield``: Gaussian candidates drawn around an unsafe action (seeded), the closest safe one executed."""
 
+    shield_kind: str = "one_step"
+    """Mode ``shield``: ``one_step`` (block actions whose next step would count a violation) or ``model`` (block actions whose least probability of a violation within the episode exceeds ``shield_delta``, from the environment's exact model)."""
+
+    shield_delta: float = 0.0
+    """``shield_kind: model``: the per-state risk bound δ in [0, 1]; 0 = the almost-sure safe region."""
+
     # --- construction -------------------------------------------------------------------
 
     @classmethod
@@ -271,6 +278,7 @@ class TrainConfig:
             raise ConfigError(
                 f"mode: unknown constraint mode {self.mode!r}{hint}; allowed: {', '.join(MODES)}"
             )
+        check_shield_kind(self.shield_kind, self.shield_delta)
         if self.shield_tiebreak not in ("policy", "fixed"):
             raise ConfigError(
                 f"shield_tiebreak: unknown value {self.shield_tiebreak!r}; allowed: policy, fixed"
@@ -405,7 +413,8 @@ class TrainConfig:
             source = getattr(core, "label_source", None)
             kind = space_kind(core.single_action_space)
             check_support(self.algo, action_space=kind, mode=self.mode)
-            if self.mode == "shield" and getattr(core, "predict_labels", None) is None:
+            one_step = self.shield_kind == "one_step"
+            if self.mode == "shield" and one_step and getattr(core, "predict_labels", None) is None:
                 message = getattr(core, "no_predictor_message", None)
                 if message:
                     raise ConfigError(message)

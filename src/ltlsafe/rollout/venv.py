@@ -50,13 +50,19 @@ def build_layer(config: TrainConfig, core: Any) -> Any:
     from ltlsafe.safety.lagrangian import LagrangeMultiplier
     from ltlsafe.safety.layer import ConstraintLayer
 
+    monitor = compile_spec(config.resolved_spec)
+    source = None
+    if config.mode == "shield" and config.shield_kind == "model":
+        from ltlsafe.rollout.shield_source import model_shield_source
+
+        source = model_shield_source(config, core, monitor)
     lagrangian = None
     if config.mode == "lagrangian":
         lagrangian = LagrangeMultiplier(
             config.lagrangian_init, config.lagrangian_lr, config.cost_limit
         )
     layer = ConstraintLayer(
-        compile_spec(config.resolved_spec),
+        monitor,
         int(core.num_envs),
         mode=config.mode,
         penalty_coef=config.resolved_penalty_coef,
@@ -66,6 +72,7 @@ def build_layer(config: TrainConfig, core: Any) -> Any:
         product_obs=config.product_obs,
         label_names=tuple(core.label_names),
         spec=config.resolved_spec,
+        shield_source=source,
     )
     if layer.shield is not None and isinstance(core.single_action_space, spaces.Box):
         # The layer calls shield.filter(actions, probs): the Box shield speaks the same.

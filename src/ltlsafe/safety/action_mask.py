@@ -58,8 +58,8 @@ class SafeActionMask:
         """``(N, sum(nvec))`` bool: the values each sub-action may take now."""
         n = int(num_envs)
         cand = np.broadcast_to(self.candidates, (n, *self.candidates.shape))
-        safe = self.shield.monitor.peek(self.shield.predict_labels(np.ascontiguousarray(cand)))
-        safe = np.asarray(safe) == 0  # (N, K)
+        # The shield's own judgement (its label predictor, or the model shield's allowed set).
+        safe = np.asarray(self.shield.violations(np.ascontiguousarray(cand))) == 0  # (N, K)
         parts = []
         for j, k in enumerate(self.nvec):
             # allowed[i, v]: some safe joint action of copy i has sub-action j = v

@@ -74,11 +74,20 @@ class BoxShield:
         self.centre = np.where(finite, (self.high + self.low) / 2.0, 0.0)
         self.predict_labels = predict_labels
         self.monitor = monitor
-        self.observe = observe
+        self.current_obs = observe
         self.hooks = [h for h in (projection, safe_action) if h is not None]
         self.k = int(candidates)
         self.scales = np.geomspace(0.05, 1.0, self.k) if self.k else np.zeros(0)
         self.rng = np.random.default_rng(seed)
+
+    #: The Box shield has no allowed-set source (the model shield is for finite actions).
+    source = None
+
+    def observe(self, cost: np.ndarray, verdict: np.ndarray) -> None:
+        """The layer's per-step notice (the discrete shield's interface); nothing to track."""
+
+    def reset_where(self, mask: np.ndarray) -> None:
+        """The layer's episode-start notice (the discrete shield's interface); nothing to reset."""
 
     def _violations(self, cand: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """``(R, K)`` violations of candidates ``(R, K, m)`` for the copies ``rows``."""
@@ -95,7 +104,11 @@ class BoxShield:
         """``(R, K', m)``: the hooks' actions, then perturbations at growing scales."""
         parts = []
         if self.hooks:
-            obs = self.observe()[rows] if self.observe is not None else np.zeros((len(rows), 0))
+            obs = (
+                self.current_obs()[rows]
+                if self.current_obs is not None
+                else np.zeros((len(rows), 0))
+            )
             for hook in self.hooks:
                 out = np.asarray(hook(obs, a[rows]), dtype=np.float64).reshape(len(rows), 1, -1)
                 parts.append(out)

@@ -140,7 +140,8 @@ class GymCore:
             tuple(atoms),
         )
         self.num_envs = n = int(num_envs)
-        self._t = np.zeros(n, dtype=np.int64)  # steps into each copy's episode (messages)
+        # Steps taken in each copy's episode: the step of a message, and model_states' count.
+        self._t = np.zeros(n, dtype=np.int64)
         probe = make_env(**self.options.env_args())
         try:
             self._probe(probe)
@@ -223,10 +224,10 @@ class GymCore:
         for i in np.flatnonzero(mask):
             if self._autoreset[i]:
                 self._obs[i] = self._next[i]  # SB3 reset it at the end of the last step
-                self._t[i] = 0
             else:
                 self._reset_one(int(i), None)
         self._autoreset[np.asarray(mask, dtype=bool)] = False
+        self._t[np.asarray(mask, dtype=bool)] = 0
         return self._obs.copy()
 
     def step(self, actions: np.ndarray) -> tuple[Any, ...]:
@@ -237,6 +238,7 @@ class GymCore:
         else:
             acts = np.asarray(actions, dtype=np.int64).reshape(self.num_envs, -1)
         obs, reward, dones, infos = self.venv.step(acts[:, 0] if self._discrete else acts)
+        self._t += 1
         n = self.num_envs
         labels = {
             k: np.zeros(n, dtype=bool if self._boolean[k] else np.float64) for k in self.label_names
@@ -244,7 +246,6 @@ class GymCore:
         truncated = np.zeros(n, dtype=bool)
         self._next = np.asarray(obs, dtype=np.float32)
         out = self._next.copy()
-        self._t += 1
         for i, info in enumerate(infos):
             if ERROR_KEY in info:
                 _raise_remote(info[ERROR_KEY])
@@ -319,6 +320,22 @@ class GymCore:
                     out[name] = np.zeros(cand.shape[:2], dtype=np.asarray(values).dtype)
                 out[name][j] = values
         return {k: v[:, 0] for k, v in out.items()} if single else out
+
+    def model_states(self) -> np.ndarray:
+        """``(N, 2)`` int64 ``(model state, steps taken this episode)`` of every copy.
+
+        The model state is the environment's ``model_state()`` or ``env.unwrapped.s``
+        (:meth:`~ltlsafe.envs.generic.single.Labelled.ltlsafe_model_state`); the model
+        shield encodes the pair with ``ExplicitTransitionModel.encode_core_states``.
+        """
+        got = self.venv.env_method("ltlsafe_model_state")
+        out = np.zeros((self.num_envs, 2), dtype=np.int64)
+        for i, value in enumerate(got):
+            if isinstance(value, tuple):
+                _raise_remote(value)
+            out[i, 0] = value
+        out[:, 1] = self._t
+        return out
 
     def observe(self) -> np.ndarray:
         """The current observations (state unchanged)."""
