@@ -38,9 +38,9 @@ from ltlsafe.yamlfile import load_yaml
 #: The largest seed numpy's global generator (and so SB3's ``set_random_seed``) accepts.
 MAX_SEED = 2**32 - 1
 #: Checks of fields a higher layer reads (``abstraction``, read by ``ltlsafe verify``):
-#: field → function(value) raising :class:`ConfigError`. That layer registers them on import
+#: field → function(value, config) raising :class:`ConfigError`. That layer registers them on import
 #: (``ltlsafe.verify``), and :meth:`TrainConfig.check_environment` runs them before training.
-FIELD_CHECKS: dict[str, Callable[[Any], Any]] = {}
+FIELD_CHECKS: dict[str, Callable[[Any, Any], Any]] = {}
 
 
 @dataclass
@@ -400,7 +400,7 @@ class TrainConfig:
         for name, check in FIELD_CHECKS.items():
             value = getattr(self, name)
             if value not in ("", None):
-                check(value)
+                check(value, self)
         if self.env_kwargs.get("render_mode") == "human":
             raise ConfigError(
                 "env_kwargs: render_mode 'human' draws every step of every copy in a window "

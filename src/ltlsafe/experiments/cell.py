@@ -153,11 +153,21 @@ def check_cells(cells: Sequence[Cell]) -> None:
                     raise ConfigError(
                         f"validate: must be a number of episodes >= 0, got {validate!r}"
                     )
+            holder = _profile_holder(cell)
             for text in texts:
                 if text:
-                    check_abstraction_field(text)
+                    check_abstraction_field(text, holder)
         except ConfigError as exc:
             raise ConfigError(f"cell {cell.run_id!r}: verify: {exc}") from exc
+
+
+def _profile_holder(cell: Cell) -> Any:
+    """Something with the ``profile`` of the cell's environment (its named abstractions)."""
+    from types import SimpleNamespace
+
+    from ltlsafe.envs.profile import find_profile
+
+    return SimpleNamespace(profile=find_profile(str(cell.config().get("env") or "")))
 
 
 def flatten_summary(summary: Mapping[str, Any]) -> dict[str, Any]:

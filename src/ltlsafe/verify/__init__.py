@@ -7,6 +7,8 @@ cheap.
 
 from __future__ import annotations
 
+from typing import Any
+
 from ltlsafe.config import FIELD_CHECKS
 
 # `from ... import check` rebinds the name `check` to the function, overriding the
@@ -16,9 +18,15 @@ from ltlsafe.verify.model.dtmc import DTMC, DTMCError
 from ltlsafe.verify.properties.parser import PropertyError, parse_property
 
 
-def check_abstraction_field(text: str) -> None:
-    """Check an ``abstraction`` (a form, or a ``module:function`` that loads) before any
-    training reads it, not only when ``ltlsafe verify`` does.
+def check_abstraction_field(text: str, config: Any = None) -> None:
+    """Check an ``abstraction`` (a form, a name the environment's profile declares, or a
+    ``module:function`` that loads) before any training reads it, not only when
+    ``ltlsafe verify`` does.
+
+    Args:
+        text: The abstraction as written.
+        config: The run's :class:`~ltlsafe.config.TrainConfig` (its profile's named
+            abstractions, e.g. Serving Robots' ``cells5``), or ``None``.
 
     Raises:
         ConfigError: It does not parse or load; the message starts with ``abstraction``.
@@ -26,8 +34,9 @@ def check_abstraction_field(text: str) -> None:
     from ltlsafe.errors import ConfigError
     from ltlsafe.verify.build.abstraction import parse_abstraction
 
+    named = dict(getattr(getattr(config, "profile", None), "abstractions", None) or {})
     try:
-        parse_abstraction(str(text))
+        parse_abstraction(named.get(str(text)) or text)
     except ConfigError as exc:
         message = str(exc)
         raise ConfigError(
