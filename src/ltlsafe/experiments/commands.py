@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from ltlsafe.experiments.studies import EXPERIMENTS
+
 DEFAULT_CELL = "ltlsafe.experiments.cell:run_cell"
 
 
@@ -29,11 +31,11 @@ def register(subparsers: Any) -> None:
 
     reproduce = subparsers.add_parser(
         "reproduce",
-        help="run one of the paper's experiments end to end (sweep + report)",
-        description="Reproduce the paper's experiment: configs/<name>.yaml swept, then "
+        help="run a shipped study end to end (sweep + report): the paper's two, or HalfCheetah",
+        description="Reproduce a shipped study: configs/<name>.yaml swept, then "
         "results.csv, tables.md, figures/, report.html and best.json in --out.",
     )
-    reproduce.add_argument("experiment", choices=("serving", "nuclear"), help="which experiment")
+    reproduce.add_argument("experiment", choices=EXPERIMENTS, help="which study")
     reproduce.add_argument("--quick", action="store_true", help="small budget (≤ 5 min on 2 cores)")
     reproduce.add_argument(
         "--out", default=None, help="output directory (default runs/<name>[-quick])"

@@ -227,6 +227,10 @@ def expand(data: Mapping[str, Any], *, quick: bool = False) -> SweepSpec:
     verify = {**DEFAULT_VERIFY, **_mapping(spec.get("verify"), "verify", VERIFY_KEYS)}
     select = _mapping(spec.get("select"), "select", SELECT_KEYS)
     report = spec.get("report") or {}
+    if isinstance(report, dict) and "published" in report:
+        from ltlsafe.report.published import parse_published
+
+        parse_published(report["published"])  # a malformed block fails now, not after training
     chain = spec.get("chain", True)
     if not isinstance(chain, bool):
         raise ConfigError(f"sweep config field 'chain' must be true or false, got {chain!r}")

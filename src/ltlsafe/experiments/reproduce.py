@@ -1,7 +1,9 @@
-"""``ltlsafe reproduce serving|nuclear``: the paper's experiment end to end, sweep + report.
+"""``ltlsafe reproduce EXPERIMENT``: a shipped study end to end, sweep + report.
 
-The sweep files ship in the repository's ``configs/`` folder (``serving.yaml``,
-``nuclear.yaml``); ``--config`` points at another one. The output directory holds the runs
+The studies are the paper's two (``serving``, ``nuclear``) and the continuous-control case
+study ``halfcheetah_velocity`` (MuJoCo's HalfCheetah under a speed limit, PPO and SAC). Their
+sweep files ship in the repository's ``configs/`` folder (``<name>.yaml``); ``--config``
+points at another one. The output directory holds the runs
 and the report: ``results.csv``, ``tables.md``, ``figures/``, ``report.html``, ``best.json``
 and ``timing.json`` (wall time of the sweep and of the report).
 """
@@ -17,9 +19,8 @@ from pathlib import Path
 from ltlsafe.atomic import write_json
 from ltlsafe.errors import ConfigError
 from ltlsafe.experiments.grid import SweepSpec, load_sweep
+from ltlsafe.experiments.studies import STUDY_ENVS, config_path
 from ltlsafe.experiments.sweep import DEFAULT_CELL_FN, run_sweep
-
-EXPERIMENTS = ("serving", "nuclear")
 
 
 @dataclass
@@ -55,34 +56,6 @@ class ReproduceResult:
         return "\n".join(lines)
 
 
-def config_path(experiment: str) -> Path:
-    """The shipped sweep file of an experiment: ``configs/<name>.yaml``.
-
-    Looked up in ``LTLSAFE_CONFIGS`` first, then in the current directory, then in the
-    copies shipped inside the package (``ltlsafe/configs``, which the repository's
-    ``configs/`` links to), so a non-editable install finds them too.
-
-    Raises:
-        ConfigError: Unknown experiment or the file cannot be found.
-    """
-    if experiment not in EXPERIMENTS:
-        raise ConfigError(
-            f"experiment {experiment!r} is unknown; allowed: {', '.join(EXPERIMENTS)}"
-        )
-    candidates = []
-    if os.environ.get("LTLSAFE_CONFIGS"):
-        candidates.append(Path(os.environ["LTLSAFE_CONFIGS"]) / f"{experiment}.yaml")
-    candidates.append(Path.cwd() / "configs" / f"{experiment}.yaml")
-    candidates.append(Path(__file__).resolve().parents[1] / "configs" / f"{experiment}.yaml")
-    for path in candidates:
-        if path.is_file():
-            return path
-    raise ConfigError(
-        f"cannot find configs/{experiment}.yaml (looked in {', '.join(map(str, candidates))}); "
-        f"pass --config FILE or set LTLSAFE_CONFIGS"
-    )
-
-
 def reproduce(
     experiment: str,
     *,
@@ -102,7 +75,7 @@ def reproduce(
     """Sweep the experiment's grid and build its report.
 
     Args:
-        experiment: ``serving`` or ``nuclear``.
+        experiment: A name of :data:`EXPERIMENTS`.
         out: Output directory; default ``runs/<experiment>`` (``-quick`` appended).
         quick: Use the sweep file's ``quick`` budget.
         config: Another sweep YAML instead of the shipped one.
@@ -175,7 +148,7 @@ def _check_environment(experiment: str, path: Path, spec: SweepSpec) -> None:
     from ltlsafe.config import TrainConfig
     from ltlsafe.envs.profile import get_profile
 
-    wanted = get_profile(experiment).name
+    wanted = get_profile(STUDY_ENVS[experiment]).name
     for cell in spec.cells:
         env = str(cell.config().get("env") or TrainConfig.env)
         if get_profile(env).name != wanted:

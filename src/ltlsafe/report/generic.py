@@ -9,8 +9,11 @@ study, highway-env, …) gets instead
   steps, the DTMC's P(no violation) and shield interventions, each with a 95 % Student-t
   interval over the runs (the runs are the independent samples, not the episodes);
 * :func:`mode_claims` — "mode X violates the spec less than mode none", for every mode X
-  the sweep trained beside ``none``, decided by the stratified permutation test of
-  :mod:`ltlsafe.report.statistics` (mode labels permuted within each config);
+  the sweep trained beside ``none`` (in a sweep over learners, ``"sac penalty"`` beside
+  ``"sac none"``), decided by the stratified permutation test of
+  :mod:`ltlsafe.report.statistics` (mode labels permuted within each config); and
+  :func:`limit_claims` — "the Lagrangian arm keeps the cost within its limit", where the
+  sweep sets a positive ``cost_limit``, by a one-sided one-sample t-test;
 * the generic figures are :func:`ltlsafe.report.figures.build_figures` with ``paper=False``:
   the environment picture and an episode GIF when the environment renders ``rgb_array``,
   evaluation reward per episode, learning curves and the Pareto front.
@@ -26,7 +29,7 @@ import pandas as pd
 
 from ltlsafe.report.claims import FULL_SEEDS, Claim
 from ltlsafe.report.results import metric
-from ltlsafe.report.statistics import stratified_permutation
+from ltlsafe.report.statistics import TestResult, against_bound, stratified_permutation
 from ltlsafe.report.tables import Table, configs, fmt, fmt_ci, modes
 from ltlsafe.stats import mean_ci
 
@@ -130,39 +133,79 @@ def _per_config(df: pd.DataFrame, mode: str, quantity: str) -> list[list[float]]
     return out
 
 
+def _baseline(arm: str) -> str:
+    """The arm ``arm`` is compared with: ``none``, or its learner's ``"<algo> none"``."""
+    learner, _, _ = arm.rpartition(" ")
+    return f"{learner} {BASELINE}" if learner else BASELINE
+
+
 def mode_claims(df: pd.DataFrame, quantity: str = "violations") -> list[Claim]:
-    """``mode X violates less than none`` for every mode X beside ``none``, tested."""
+    """``mode X violates less than none`` for every mode X beside ``none`` (per learner in
+    a sweep over learners), tested; then :func:`limit_claims`."""
     present = modes(df)
-    if BASELINE not in present:
-        return []
     claims = []
-    base = _per_config(df, BASELINE, quantity)
-    for mode in (m for m in present if m != BASELINE):
+    for mode in present:
+        baseline = _baseline(mode)
+        if mode == baseline or baseline not in present:
+            continue
+        base = _per_config(df, baseline, quantity)
         other = _per_config(df, mode, quantity)
         result = stratified_permutation(other, base, lower=True)
         n_other = min((len(x) for x in other if x), default=0)
         n_base = min((len(x) for x in base if x), default=0)
         means = (
             f"{quantity} per episode, mean over runs: {mode} "
-            f"{fmt(np.mean(sum(other, [])) if sum(other, []) else math.nan)} vs {BASELINE} "
+            f"{fmt(np.mean(sum(other, [])) if sum(other, []) else math.nan)} vs {baseline} "
             f"{fmt(np.mean(sum(base, [])) if sum(base, []) else math.nan)}."
         )
-        status = result.status() if result.n else "inconclusive"
-        evidence = means
-        if result.n:
-            evidence += (
-                f" Effect {fmt(result.effect)} [{fmt(result.effect_ci[0])}, "
-                f"{fmt(result.effect_ci[1])}], p = {result.p_claimed:.3g} as claimed "
-                f"({result.p_against:.3g} against), n = {result.n}."
-            )
         claims.append(
             Claim(
                 "this sweep",
-                f"Mode {mode} violates the spec less than mode {BASELINE}.",
-                status,
-                evidence,
+                f"Mode {mode} violates the spec less than mode {baseline}.",
+                result.status() if result.n else "inconclusive",
+                means + _test_evidence(result),
                 result,
                 indicative=min(n_other, n_base) < FULL_SEEDS,
             )
         )
+    return claims + limit_claims(df, quantity)
+
+
+def limit_claims(df: pd.DataFrame, quantity: str = "violations") -> list[Claim]:
+    """``arm X keeps the episode cost within its cost limit`` for every Lagrangian arm with
+    a positive ``cost_limit`` (the cost is the newly counted violations per episode), by a
+    one-sided one-sample t-test of the runs' values against the limit."""
+    ok = _ok(df)
+    if ok.empty or "mode" not in ok.columns or "cost_limit" not in ok.columns:
+        return []
+    arms = _arm(ok)
+    claims = []
+    for arm in modes(df):
+        group = ok[(arms == arm) & (ok["mode"].astype(str) == "lagrangian")]
+        limits = {float(x) for x in pd.to_numeric(group["cost_limit"], errors="coerce")}
+        if len(limits) != 1 or not (limit := limits.pop()) > 0:
+            continue  # a hard constraint (0) is the violation claim; mixed limits: no one bound
+        values = [v for _, r in group.iterrows() if math.isfinite(v := _value(r, quantity))]
+        result = against_bound(values, limit, lower=True)
+        claims.append(
+            Claim(
+                "this sweep",
+                f"Mode {arm} keeps {quantity} per episode within its cost limit {fmt(limit)}.",
+                result.status() if result.n else "inconclusive",
+                f"{quantity} per episode over {len(values)} runs: "
+                f"{_cell(values)} (limit {fmt(limit)})." + _test_evidence(result),
+                result,
+                indicative=len(values) < FULL_SEEDS,
+            )
+        )
     return claims
+
+
+def _test_evidence(result: TestResult) -> str:
+    if not result.n:
+        return ""
+    return (
+        f" Effect {fmt(result.effect)} [{fmt(result.effect_ci[0])}, "
+        f"{fmt(result.effect_ci[1])}], p = {result.p_claimed:.3g} as claimed "
+        f"({result.p_against:.3g} against), n = {result.n}."
+    )

@@ -25,6 +25,7 @@ from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.report.claims import FULL_SEEDS, STATUSES, Claim, check_claims, claims_table
 from ltlsafe.report.figures import Figure, build_figures, safety_quantity
 from ltlsafe.report.generic import is_paper, mode_claims, outcome_table
+from ltlsafe.report.published import published_table
 from ltlsafe.report.results import collect, damaged_files, mixed_sweeps, write_results_csv
 from ltlsafe.report.select import SelectionRule, candidates, select_best
 from ltlsafe.report.tables import Table, build_tables, fmt, runs_table, tables_markdown
@@ -118,6 +119,9 @@ def _build_report(
         if len(df)
         else []
     )
+    published = (meta.get("report") or {}).get("published")
+    if published is not None and len(df):
+        tables.append(published_table(df, published))
     verification = verification_tables(root, best)
     write_text(root / "tables.md", tables_markdown([*tables, *verification[1]], df, experiment))
     figures = (

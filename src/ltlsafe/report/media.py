@@ -7,6 +7,7 @@ of the selected model, or of a seeded random policy when there is no model to sh
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -31,6 +32,10 @@ def environment_media(
     if profile is None:
         return []
     figures: list[Figure] = []
+    if not os.environ.get("DISPLAY"):
+        # MuJoCo renders through GLFW (an X display) by default; headless, EGL draws the
+        # same pixels off-screen. A user's own MUJOCO_GL is kept.
+        os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         # The environment as its runs saw it (a Gymnasium one: wrapped and flattened).
         env = profile.make_env(profile.core_options(config), render_mode="rgb_array")

@@ -32,7 +32,7 @@ from ltlsafe.rundir import read_json_or_none as read_object
 from ltlsafe.rundir.cells import read_cell_record
 
 BOOK_COLUMNS = ["run_id", "experiment", "block", "status", "error", "elapsed_s"]
-CONFIG_ORDER = ["arm", "mode", "total_timesteps", "learning_rate", "seed"]
+CONFIG_ORDER = ["arm", "algo", "mode", "cost_limit", "total_timesteps", "learning_rate", "seed"]
 BACKEND_ORDER = ("storm", "builtin", "prism")
 QUANTITIES = ("steps", "collisions", "violations", "battery", "radiation", "p_safe", "p_done")
 
@@ -188,6 +188,10 @@ def collect(sweep_dir: str | os.PathLike[str]) -> pd.DataFrame:
         # block (``report: {arms: {ablation: env-penalty}}``) whose cells differ otherwise.
         blocks = df["block"].astype(str) if "block" in df.columns else pd.Series("", index=df.index)
         df["arm"] = [arms.get(b, m) for b, m in zip(blocks, df["mode"].astype(str))]
+        if "algo" in df.columns and df["algo"].astype(str).nunique() > 1:
+            # A sweep over learners (PPO and SAC × modes): an arm is "<algo> <mode>", each
+            # compared with its own learner's "<algo> none".
+            df["arm"] = df["algo"].astype(str) + " " + df["arm"].astype(str)
     config = [c for c in CONFIG_ORDER if c in df.columns]
     others = [c for c in df.columns if c not in BOOK_COLUMNS and c not in config]
     return df[[c for c in BOOK_COLUMNS if c in df.columns] + config + others]

@@ -11,6 +11,8 @@ training must be tested against.
   effect's 95 % CI is a stratified bootstrap (runs resampled within config and mode).
 * :func:`welch` — one config against another: a one-sided Welch t-test and the Welch CI of
   the difference of means (:func:`scipy.stats.ttest_ind`).
+* :func:`against_bound` — "the mean stays within a bound" (a cost limit): a one-sided
+  one-sample t-test (:func:`scipy.stats.ttest_1samp`).
 * :func:`spearman_trend` — "the value falls (rises) with timesteps": Spearman's ρ over the
   runs, a one-sided p-value by permuting the values over the runs
   (:func:`scipy.stats.permutation_test`, exact for few runs), a bootstrap CI of ρ
@@ -193,6 +195,41 @@ def welch(a: Sequence[float], b: Sequence[float], *, lower: bool) -> TestResult:
         effect=diff,
         effect_ci=(float(ci[0]), float(ci[1])),
         n=len(x) + len(y),
+    )
+
+
+def against_bound(values: Sequence[float], bound: float, *, lower: bool) -> TestResult:
+    """Is the mean of ``values`` below (``lower=True``) or above ``bound``?
+
+    :func:`scipy.stats.ttest_1samp` against ``bound`` (a cost limit), one-sided both ways;
+    the effect is the mean minus the bound with its Student-t 95 % CI. Constant values
+    decide it exactly, as in :func:`welch`.
+    """
+    x = np.asarray(values, float)
+    x = x[np.isfinite(x)]
+    if len(x) < 2:
+        return _empty("one-sample t-test against the bound: needs ≥ 2 runs")
+    diff = float(x.mean() - bound)
+    if x.var() == 0:
+        p_less = 0.0 if diff < 0 else 1.0
+        p_greater = 0.0 if diff > 0 else 1.0
+        t, ci = (math.copysign(math.inf, diff) if diff else 0.0), (diff, diff)
+    else:
+        result = scipy_stats.ttest_1samp(x, bound)
+        t = float(result.statistic)
+        p_less = float(scipy_stats.ttest_1samp(x, bound, alternative="less").pvalue)
+        p_greater = float(scipy_stats.ttest_1samp(x, bound, alternative="greater").pvalue)
+        low, high = result.confidence_interval(0.95)
+        ci = (float(low) - bound, float(high) - bound)
+    return TestResult(
+        test=f"one-sided one-sample t-test against the bound, α = {ALPHA}; effect = mean − "
+        "bound, Student-t 95 % CI",
+        statistic=float(t),
+        p_claimed=p_less if lower else p_greater,
+        p_against=p_greater if lower else p_less,
+        effect=diff,
+        effect_ci=(float(ci[0]), float(ci[1])),
+        n=len(x),
     )
 
 

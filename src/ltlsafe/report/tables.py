@@ -121,14 +121,20 @@ def modes(df: pd.DataFrame) -> list[str]:
     """Arms present among completed runs, in the order with, without, lagrangian, shield.
 
     An arm is the constraint mode, or a block's label (``report: {arms: ...}`` of the sweep
-    file) for runs that share a mode but not a design, e.g. an ablation.
+    file) for runs that share a mode but not a design, e.g. an ablation. A sweep over
+    learners names its arms ``"<algo> <mode>"``: grouped by learner, each in that order.
     """
     ok = _ok(df)
     if ok.empty or _arm_column(ok) not in ok.columns:
         return []
     present = set(ok[_arm_column(ok)].astype(str))
     order = [WITH, WITHOUT, *EXTRA_MODES]
-    return [m for m in order if m in present] + sorted(present - set(order))
+
+    def position(arm: str) -> tuple[str, int, str]:
+        learner, _, mode = arm.rpartition(" ")
+        return (learner, order.index(mode) if mode in order else len(order), arm)
+
+    return sorted(present, key=position)
 
 
 def stat(
