@@ -63,7 +63,7 @@ class TrainConfig:
     """Gymnasium environments: ``module:function`` called as ``(obs, action, info)`` (and ``env=`` the unwrapped env when it takes one) → ``{label: bool | number}``; empty = ``info["labels"]``, else info's Boolean and numeric entries."""
 
     abstraction: str = ""
-    """Default state abstraction of ``ltlsafe verify`` for this run: a form (``exact``, ``labels``, ``grid:…``) or ``module:function`` (trajectory table → one integer key per step); empty = ``exact``."""
+    """Default state abstraction of ``ltlsafe verify`` for this run: a form (``exact``, ``labels``, ``grid:…``, ``bins:N`` for continuous observations) or ``module:function`` (trajectory table → one integer key per step); empty = ``exact``."""
 
     vec_env: str = "dummy"
     """Gymnasium environments: SB3's ``dummy`` (DummyVecEnv, one process) or ``subproc`` (SubprocVecEnv, a process per copy)."""

@@ -24,6 +24,11 @@ class LabelError(LtlsafeError, KeyError):
         return str(self.args[0]) if self.args else ""
 
 
+class ActionError(LtlsafeError, ValueError):
+    """An action no environment can execute (NaN or infinite entries); the message names who
+    produced it (the policy or a hook), the environment copy and the step."""
+
+
 class OutputError(LtlsafeError, OSError):
     """A file or folder cannot be written (a full or read-only disk, a file where a folder
     should be); the message names the path.

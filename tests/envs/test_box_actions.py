@@ -13,7 +13,7 @@ import pytest
 from ltlsafe.cli import main
 from ltlsafe.config import TrainConfig
 from ltlsafe.envs.examples.continuous import CHEETAH_FAST
-from ltlsafe.errors import ConfigError
+from ltlsafe.errors import ActionError, ConfigError
 from ltlsafe.rollout.venv import build_venv
 from ltlsafe.rundir.trajectories import (
     TrajectoryError,
@@ -64,6 +64,36 @@ def test_ppo_trains_evaluates_and_verifies_on_pendulum(tmp_path: Path, mode: str
     assert np.array_equal(_trajectories(run)["action_0"].to_numpy(), first)
 
 
+def test_validation_picks_a_number_of_bins_on_pendulum(tmp_path: Path, capsys: Any) -> None:
+    """Pendulum's observation (cos θ, sin θ, θ̇) is continuous: the default ``exact`` chain
+    restates the sample and says so, and ``--validate`` scores ``bins:N`` candidates."""
+    run = tmp_path / "run"
+    train(pendulum(total_timesteps=2048, n_steps=256, batch_size=128, n_epochs=2), run)
+    assert main(["evaluate", str(run), "--episodes", "10"]) == 0
+    capsys.readouterr()
+    assert main(["verify", str(run), "--validate", "40", "--no-intervals"]) == 0
+    out = capsys.readouterr().out
+    assert "trajectory DTMC (exact)" in out and "the observations are continuous" in out
+    saved = json.loads((run / "verify.json").read_text())
+    assert saved["trajectory"]["dtmc"]["continuous_observations"] is True
+    block = saved["validation"]
+    assert block["continuous_observations"] is True
+    scored = {k for k, c in block["chains"].items() if "score" in c}
+    assert {"bins:2", "bins:5:obs", "bins:8:obs+labels"} <= scored
+    best = block["best"]
+    assert best is not None and block["chains"][best]["visited_once_fraction"] < 0.5
+    assert f"best: {best} (" in out
+    bins = [k for k in scored if k.startswith("bins:")]
+    assert any(block["chains"][k]["visited_once_fraction"] < 0.5 for k in bins)
+    # --smc and a bins abstraction run on it unchanged.
+    args = ["verify", str(run), "--abstraction", "bins:5:obs+labels", "--smc", "--epsilon", "0.2"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "trajectory DTMC (bins:5:obs+labels)" in out and "SMC: epsilon 0.2" in out
+    saved = json.loads((run / "verify.json").read_text())
+    assert saved["smc"]["estimates"]["no_violation"]["episodes"] >= 40
+
+
 @pytest.mark.parametrize("algo", ["sac", "td3", "tqc"])
 def test_off_policy_continuous_learners_train_on_pendulum(tmp_path: Path, algo: str) -> None:
     config = pendulum(algo=algo, mode="penalty", n_steps=32, algo_kwargs={"learning_starts": 64})
@@ -86,6 +116,46 @@ def test_a_random_policy_acts_within_the_bounds(tmp_path: Path) -> None:
     assert df["action_0"].dtype == np.float32 and df["action_0"].between(-2, 2).all()
     assert df["action_0"].std() > 0.5  # uniform on [-2, 2]
     assert per_episode["length"].tolist() == [200, 200]
+
+
+def torque_seen(obs: Any, action: Any, info: Any) -> dict[str, Any]:
+    """Pendulum's labels, and ``torque``: the action the environment received."""
+    from ltlsafe.envs.examples.continuous import pendulum as labels
+
+    return {**labels(obs, action, info), "torque": float(np.asarray(action).reshape(-1)[0])}
+
+
+def test_actions_outside_the_bounds_are_clipped_as_sb3_clips_them() -> None:
+    from ltlsafe.rollout.episodes import rollout
+
+    venv = build_venv(pendulum(labelling=f"{__name__}:torque_seen"), num_envs=2)
+    far = np.array([[5.0], [-7.5]], dtype=np.float32)  # bounds [-2, 2]
+    df, _ = rollout(venv, lambda obs: far[: len(obs)], 2)
+    by_copy = df.groupby("episode")["action_0"].unique()
+    assert by_copy[0].tolist() == [2.0] and by_copy[1].tolist() == [-2.0]
+    assert (df["label:torque"] == df["action_0"]).all()  # the stored action is the executed one
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_a_non_finite_action_from_the_policy_is_one_line_error_naming_the_step(bad: float) -> None:
+    from ltlsafe.rollout.episodes import rollout
+
+    venv = build_venv(pendulum(), num_envs=2)
+    calls = {"n": 0}
+
+    def actor(obs: np.ndarray) -> np.ndarray:
+        calls["n"] += 1
+        out = np.zeros((len(obs), 1), dtype=np.float32)
+        if calls["n"] == 3:
+            out[1, 0] = bad
+        return out
+
+    with pytest.raises(ActionError) as caught:
+        rollout(venv, actor, 2)
+    message = str(caught.value)
+    assert "\n" not in message
+    assert message.startswith(f"the policy gave the action [{bad}], with NaN or infinite values")
+    assert "(copy 1, step 3 of its episode)" in message and "learning_rate" in message
 
 
 @pytest.mark.parametrize("algo", ["dqn", "qrdqn", "maskable_ppo"])

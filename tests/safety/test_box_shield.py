@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import numpy as np
 import pytest
 
 from ltlsafe.config import TrainConfig
-from ltlsafe.errors import ConfigError
+from ltlsafe.errors import ActionError, ConfigError
 from ltlsafe.rollout.actors import make_actor
 from ltlsafe.rollout.episodes import rollout
 from ltlsafe.rollout.venv import build_venv
@@ -90,3 +91,50 @@ def test_hooks_are_checked_by_name() -> None:
         TrainConfig.from_dict({**BASE, "shield_projection": "nocolon"})
     with pytest.raises(ConfigError, match="safe_action: .*does not exist"):
         build_venv(TrainConfig.from_dict({**BASE, "safe_action": f"{HERE}:nothing"}), 1)
+
+
+def not_low(obs: Any, action: Any, info: Any) -> dict[str, Any]:
+    """Only a torque below -1.5 is safe; ``torque`` is the action the environment received."""
+    torque = float(np.asarray(action).reshape(-1)[0])
+    return {"big": torque > -1.5, "torque": torque}
+
+
+def far_below(obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    return np.full_like(actions, -5.0)  # beyond the bound -2
+
+
+def nan_hook(obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    out = np.array(actions, dtype=np.float64)
+    out[-1] = np.nan
+    return out
+
+
+def wrong_shape(obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    return np.zeros((len(actions), 3))
+
+
+def test_a_hooks_out_of_bounds_action_is_clipped_before_it_is_executed() -> None:
+    # No sampled candidates, and the points toward the centre stay above -1.5: the hook's
+    # -5, clipped to -2, is the only safe candidate; the environment receives -2.
+    df, per_episode = _random_episodes(
+        labelling=f"{HERE}:not_low", safe_action=f"{HERE}:far_below", shield_candidates=0
+    )
+    shielded = df[df["intervened"]]
+    assert len(shielded) > 10 and per_episode["failures"].sum() == 0
+    assert (shielded["action_0"] == -2.0).all()
+    assert (df["label:torque"] == df["action_0"]).all()  # the trajectory holds what ran
+    assert df["action_0"].between(-2.0, 2.0).all()
+
+
+def test_a_hook_giving_nan_is_one_line_error_naming_it() -> None:
+    with pytest.raises(ActionError) as caught:
+        _random_episodes(shield_projection=f"{HERE}:nan_hook")
+    message = str(caught.value)
+    assert "\n" not in message
+    assert f"shield_projection {HERE}:nan_hook gave the action [nan]" in message
+    assert re.search(r"\(copy \d, step \d+ of its episode\)", message), message
+
+
+def test_a_hook_of_the_wrong_shape_is_refused_naming_it() -> None:
+    with pytest.raises(ConfigError, match=rf"safe_action {HERE}:wrong_shape returned shape"):
+        _random_episodes(safe_action=f"{HERE}:wrong_shape")

@@ -8,7 +8,7 @@ import pytest
 
 from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.testing import synthetic_random_walk
-from ltlsafe.verify.build import abstraction as abstraction_module
+from ltlsafe.verify.build import rowkeys
 from ltlsafe.verify.build.abstraction import factorize_rows, parse_abstraction
 
 
@@ -34,9 +34,7 @@ def test_negative_zero_is_zero():
 
 def test_hash_collision_falls_back_to_exact(monkeypatch):
     # Force every row to the same hash: the verification pass must notice and stay exact.
-    monkeypatch.setattr(
-        abstraction_module, "_hash_rows", lambda cols: np.zeros(len(cols[0]), dtype=np.uint64)
-    )
+    monkeypatch.setattr(rowkeys, "_hash_rows", lambda cols: np.zeros(len(cols[0]), dtype=np.uint64))
     a = np.array([[1.0, 2.0], [1.0, 2.0], [3.0, 4.0]], dtype=np.float64)
     codes, first = factorize_rows([a, np.array([0, 0, 1])])
     np.testing.assert_array_equal(codes, [0, 0, 1])

@@ -11,6 +11,14 @@ statistics. The whole step is kept as one :class:`~ltlsafe.safety.layer.StepReco
 episode ended get a non-empty info dict. With a :class:`~ltlsafe.rollout.shaping.
 PotentialShaping`, the rewards handed to SB3 also carry the potential-based shaping term
 (the record keeps the environment's and the constraint's rewards without it).
+
+``Box`` actions are checked and clipped here, the one place every policy's actions pass
+(SB3's learners in training, evaluation's and the verifier's actors): an action with a NaN
+or infinite entry is an :class:`~ltlsafe.errors.ActionError` naming the copy and the step,
+and the others are clipped to the bounds, as SB3 clips an on-policy learner's Gaussian
+sample before ``env.step`` (off-policy learners squash or clip theirs already). The shield
+then sees the action that would be executed, and the record (so the trajectories) holds the
+action the environment received.
 """
 
 from __future__ import annotations
@@ -23,7 +31,13 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from ltlsafe.rollout.sb3_hooks import action_probabilities
 from ltlsafe.rollout.shaping import PotentialShaping
+from ltlsafe.safety.box_shield import refuse_non_finite
 from ltlsafe.safety.layer import ConstraintLayer, StepRecord
+
+#: What a policy that proposes a non-finite action is told.
+DIVERGED_POLICY = (
+    "a diverged policy: check the observations and rewards for huge values, or lower learning_rate"
+)
 
 
 def sub_action_counts(space: spaces.Space[Any]) -> np.ndarray:
@@ -82,12 +96,14 @@ class ConstrainedVecEnv(VecEnv):
         self.finished: list[dict[str, float]] = []
         obs_space = layer.observation_space(core.single_observation_space)
         action_space: spaces.Space[Any]
+        #: The flattened bounds a ``Box`` action is clipped to (``None`` otherwise).
+        self.bounds: tuple[np.ndarray, np.ndarray] | None = None
         if self.continuous:
-            action_space = spaces.Box(
+            self.bounds = (
                 np.asarray(space.low, np.float32).reshape(-1),
                 np.asarray(space.high, np.float32).reshape(-1),
-                dtype=np.float32,
             )
+            action_space = spaces.Box(*self.bounds, dtype=np.float32)
         elif discrete:
             action_space = spaces.Discrete(int(self.nvec[0]))
         else:
@@ -140,7 +156,13 @@ class ConstrainedVecEnv(VecEnv):
         """Step all copies; returns SB3's ``(obs, rewards, dones, infos)``."""
         # Probabilities are computed lazily: only when some proposed action is unsafe.
         probs = self._policy_probs if self.policy is not None else None
-        executed = self.layer.filter_actions(self._actions, probs)
+        actions = self._actions
+        if self.bounds is not None:
+            refuse_non_finite(
+                actions, "the policy", self.layer.episode_steps, advice=DIVERGED_POLICY
+            )
+            actions = np.clip(actions, *self.bounds)
+        executed = self.layer.filter_actions(actions, probs)
         obs, reward, terminated, truncated, labels, extras = self.core.step(executed.actions)
         record = self.layer.after_step(executed, reward, terminated, truncated, labels, extras)
         self.record = record

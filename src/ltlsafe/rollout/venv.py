@@ -102,6 +102,7 @@ def box_shield(config: TrainConfig, core: Any, layer: Any) -> Any:
         safe_action=hooks["safe_action"],
         candidates=config.shield_candidates,
         seed=config.seed,
+        steps=layer.episode_steps,
     )
 
 

@@ -19,6 +19,13 @@ All are checked in one ``predict_labels`` call, and the safe candidate nearest t
 (Euclidean distance) is executed. When none is safe the proposal is kept and a *shield
 failure* is recorded, as with discrete actions. Soundness is that of the predictor: with
 ``shield_simulate`` on a stochastic environment a simulated outcome is one sample.
+
+Every candidate is clipped to the bounds, so the environment (and the simulated copies)
+only ever receive in-bounds actions. A hook's output with a NaN or infinite entry is an
+:class:`~ltlsafe.errors.ActionError` naming the hook, the copy and the step
+(:func:`refuse_non_finite`, also what the VecEnv runs on the policy's actions), before any
+copy is stepped with it: clipping would turn an infinity into a bound, and a NaN would
+pass a simulated check and be executed.
 """
 
 from __future__ import annotations
@@ -27,11 +34,55 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from ltlsafe.errors import ActionError, ConfigError
 from ltlsafe.safety.constraint import CostMonitor
 from ltlsafe.safety.shield import PredictLabels, ShieldResult
 
 #: ``(obs (R, d), actions (R, m)) -> (R, m)``: a projection or fallback hook.
 ActionHook = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def refuse_non_finite(
+    actions: np.ndarray,
+    who: str,
+    steps: Callable[[], np.ndarray] | None = None,
+    *,
+    rows: np.ndarray | None = None,
+    advice: str = "",
+) -> None:
+    """Raise :class:`~ltlsafe.errors.ActionError` when an action has a NaN or infinite entry.
+
+    One ``np.isfinite(...).all()`` per call; the first bad row is found only on the error path.
+
+    Args:
+        actions: ``(R, m)`` actions.
+        who: Who produced them, for the message (``the policy``, ``shield_projection mod:fn``).
+        steps: The episode step each copy is about to take, ``(N,)`` (1 = an episode's first).
+        rows: The copy of each row (default row ``i`` is copy ``i``).
+        advice: What to do, appended to the message.
+    """
+    a = np.asarray(actions)
+    if np.isfinite(a).all():
+        return
+    bad = int(np.flatnonzero(~np.isfinite(a.reshape(len(a), -1)).all(axis=1))[0])
+    copy = bad if rows is None else int(np.asarray(rows)[bad])
+    where = (
+        f"copy {copy}"
+        if steps is None
+        else f"copy {copy}, step {int(steps()[copy])} of its episode"
+    )
+    shown = np.array2string(a[bad].reshape(-1), precision=4, separator=", ", max_line_width=10**6)
+    raise ActionError(
+        f"{who} gave the action {shown}, with NaN or infinite values ({where}); the "
+        f"environment cannot execute it{'; ' + advice if advice else ''}"
+    )
+
+
+def _hook_name(kind: str, hook: ActionHook) -> str:
+    """``shield_projection mod:fn``: the config field and the function, for messages."""
+    module, name = getattr(hook, "__module__", None), getattr(hook, "__qualname__", None)
+    return f"{kind} {module}:{name}" if module and name else f"{kind} {type(hook).__name__}"
+
 
 #: Default number of sampled candidates per unsafe copy and step.
 DEFAULT_CANDIDATES = 32
@@ -52,6 +103,8 @@ class BoxShield:
         safe_action: Optional ``safe_action`` hook.
         candidates: Sampled candidates per unsafe copy.
         seed: Seed of the candidates' generator.
+        steps: The episode step each copy is about to take (the layer's
+            ``episode_steps``), for the message of a hook's non-finite action.
     """
 
     def __init__(
@@ -66,6 +119,7 @@ class BoxShield:
         safe_action: ActionHook | None = None,
         candidates: int = DEFAULT_CANDIDATES,
         seed: int = 0,
+        steps: Callable[[], np.ndarray] | None = None,
     ) -> None:
         self.low = np.asarray(low, dtype=np.float64).reshape(-1)
         self.high = np.asarray(high, dtype=np.float64).reshape(-1)
@@ -75,7 +129,12 @@ class BoxShield:
         self.predict_labels = predict_labels
         self.monitor = monitor
         self.current_obs = observe
-        self.hooks = [h for h in (projection, safe_action) if h is not None]
+        self.hooks = [
+            (_hook_name(kind, h), h)
+            for kind, h in (("shield_projection", projection), ("safe_action", safe_action))
+            if h is not None
+        ]
+        self.steps = steps
         self.k = int(candidates)
         self.scales = np.geomspace(0.05, 1.0, self.k) if self.k else np.zeros(0)
         self.rng = np.random.default_rng(seed)
@@ -109,9 +168,8 @@ class BoxShield:
                 if self.current_obs is not None
                 else np.zeros((len(rows), 0))
             )
-            for hook in self.hooks:
-                out = np.asarray(hook(obs, a[rows]), dtype=np.float64).reshape(len(rows), 1, -1)
-                parts.append(out)
+            for name, hook in self.hooks:
+                parts.append(self._hook_actions(name, hook(obs, a[rows]), rows))
         fractions = np.asarray(TOWARD_CENTRE)[None, :, None]
         parts.append(a[rows][:, None, :] + fractions * (self.centre - a[rows])[:, None, :])
         if self.k:
@@ -120,6 +178,26 @@ class BoxShield:
             parts.append(a[rows][:, None, :] + step)
         cand = np.concatenate(parts, axis=1)
         return np.clip(cand, self.low, self.high)
+
+    def _hook_actions(self, name: str, output: object, rows: np.ndarray) -> np.ndarray:
+        """A hook's actions as ``(R, 1, m)`` candidates; a wrong size or a non-finite entry
+        is refused naming the hook (clipping comes after, with every candidate)."""
+        out = np.asarray(output, dtype=np.float64)
+        m = len(self.low)
+        if out.size != len(rows) * m:
+            raise ConfigError(
+                f"{name} returned shape {out.shape} for {len(rows)} observation(s); expected "
+                f"({len(rows)}, {m}): one action per row"
+            )
+        out = out.reshape(len(rows), m)
+        refuse_non_finite(
+            out,
+            name,
+            self.steps,
+            rows=rows,
+            advice="return finite actions (they are clipped to the bounds)",
+        )
+        return out[:, None, :]
 
     def filter(
         self,

@@ -185,6 +185,11 @@ class ConstraintLayer:
 
     # --- one step -------------------------------------------------------------------------
 
+    def episode_steps(self) -> np.ndarray:
+        """``(N,)`` int64: the step of its episode each copy takes next (1 = the first), as
+        the environment's messages count them."""
+        return self._totals["length"].astype(np.int64) + 1
+
     def filter_actions(
         self,
         actions: np.ndarray,

@@ -34,8 +34,9 @@ def register(subparsers: Any) -> None:
         "--abstraction",
         default=None,
         help="exact (default, unless the run's config names one: each distinct "
-        "(observation, action)), round:D, "
-        "grid:CELL[@DIMS], labels[:A,B], A+B (the parts' keys together); round/grid take a "
+        "(observation, action)), round:D, grid:CELL[@DIMS], bins:N[@DIMS] (every dimension "
+        "in N equal-width bins over its recorded range: continuous observations), "
+        "labels[:A,B], A+B (the parts' keys together); round/grid/bins take a "
         ":obs suffix to drop the action; or a name the environment's profile declares "
         "(its abstractions), or module:function (trajectory table -> one integer key per row)",
     )

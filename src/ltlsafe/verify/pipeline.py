@@ -73,7 +73,9 @@ def verify_run(
     Args:
         run_dir: the run (``config.json``, ``eval/trajectories.parquet``, ``model.zip``).
         abstraction: state abstraction for the trajectory DTMC (see
-            :mod:`ltlsafe.verify.build.abstraction`); ``None`` = the run config's, else ``exact``.
+            :mod:`ltlsafe.verify.build.abstraction`); ``None`` = the run config's, else
+            ``exact`` whatever the observations (on continuous ones it restates the sample,
+            which the summary says, naming ``bins`` and ``--validate``).
         backends: ``storm``, ``prism``, ``builtin`` or ``all``.
         induced: also build and check the exact induced DTMC (environments with a model).
         properties: extra PRISM-syntax properties (named ``prop1``, ``prop2``, …).
@@ -353,6 +355,7 @@ def _trajectory_chain(
     facts: RunFacts, abstraction: str, backends: Sequence[str], props: Mapping[str, str]
 ) -> tuple[Any, ChainReport, dict[str, str]]:
     """The trajectory DTMC, its report, and the properties that did not resolve on it."""
+    from ltlsafe.verify.build.abstraction import continuous_observations
     from ltlsafe.verify.build.from_trajectories import build_dtmc_from_trajectories
 
     profile = facts.profile
@@ -364,6 +367,8 @@ def _trajectory_chain(
         rewards=profile.rewards if profile else None,
         safety_labels=_safety_labels(facts),
     )
+    # A fact of the sample, for the summary's advice when the chain restates it.
+    built.info["continuous_observations"] = continuous_observations(facts.trajectories)
     values, seconds, skipped = _check_all(built.dtmc, props, backends)
     return built, ChainReport(built.info, values, seconds), skipped
 

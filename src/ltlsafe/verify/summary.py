@@ -71,6 +71,15 @@ def format_summary(report: Any) -> str:
             "restates the sample (its values are the sample's averages); --validate N scores "
             "generalising abstractions on fresh episodes"
         )
+        if d.get("continuous_observations"):
+            from ltlsafe.verify.sampling.validation import BIN_COUNTS
+
+            lines.append(
+                "  the observations are continuous: --abstraction bins:N[:obs] cuts every "
+                "dimension into N equal-width bins over its recorded range; --validate scores "
+                f"N = {', '.join(map(str, BIN_COUNTS))} where the environment names no "
+                "abstractions of its own"
+            )
     for label, renamed in (d.get("renamed_labels") or {}).items():
         why = "a PRISM keyword" if renamed == f"label_{label}" else "not a PRISM identifier"
         lines.append(f"  label {label!r} is {renamed!r} in the DTMC ({why})")

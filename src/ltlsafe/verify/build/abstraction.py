@@ -15,6 +15,19 @@ the trajectory DTMC splits each one further by the labels of the step that enter
     ``floor(obs / CELL)`` on the observation dimensions ``DIMS`` (comma-separated indices,
     default all), together with the action; e.g. ``grid:1.0@0,1,2,3,4,5`` keeps the
     robots' grid cells of the Serving floor and drops the seat flags.
+``bins:N[@DIMS]``
+    Scale-aware cells: each selected observation dimension (``DIMS`` as for ``grid``,
+    default all) is cut into ``N`` equal-width bins over its range in the table being
+    abstracted, so one number sets the resolution of every dimension whatever its units
+    (Pendulum's cos θ, sin θ in [-1, 1] and θ̇ in [-8, 8]; HalfCheetah's 17 reals). A
+    column's range ``[lo, hi]`` is its 1st to 99th percentile (numpy's linear
+    interpolation), or its minimum to maximum when those two are equal; a column with a
+    single value is one bin. A value ``x`` is in bin ``floor(N · (x − lo) / (hi − lo))``
+    clipped to ``0 … N−1``: values beyond the range fall into the end bins, and ``hi``
+    itself into the last. Discrete (integer) actions are kept as they are, float (``Box``)
+    action columns are cut into ``N`` bins by the same rule (a raw float action would make
+    nearly every step a state of its own). The edges are the table's own: a chain built
+    from other episodes has other edges.
 ``labels`` or ``labels:A,B,…``
     The valuation of the spec's Boolean atoms (the ``label:<atom>`` columns; all Boolean
     label columns when the atoms are not known) × the monitor's automaton state (the
@@ -22,8 +35,9 @@ the trajectory DTMC splits each one further by the labels of the step that enter
     each step, so a row's key is the previous row's (an episode's first row has its own key:
     no label, monitor state -1).
 
-``round`` and ``grid`` accept a suffix ``:obs`` (``round:2:obs``, ``grid:1.0@0,1:obs``) that
-drops the action from the key, a further coarsening. ``DIMS`` may hold ranges (``@0-5,9``).
+``round``, ``grid`` and ``bins`` accept a suffix ``:obs`` (``round:2:obs``,
+``grid:1.0@0,1:obs``, ``bins:5:obs``) that drops the action from the key, a further
+coarsening. ``DIMS`` may hold ranges (``@0-5,9``).
 ``A+B+…`` keeps the key columns of every part: ``grid:2@0-5:obs+grid:1@6-18:obs+labels:collision``
 is each robot's 2-unit grid cell, the seat flags and the collision label (with the monitor
 state). A Python callable ``f(df) -> keys`` (one integer per row) is a user abstraction.
@@ -31,14 +45,17 @@ state). A Python callable ``f(df) -> keys`` (one integer per row) is a user abst
 Keys are computed without a Python loop over rows: each row's key columns are hashed to 64
 bits in numpy, the hashes factorised by :func:`pandas.factorize`, and every row is compared
 with its key's first row so that a hash collision cannot merge two states
-(:func:`factorize_rows`).
+(:func:`~ltlsafe.verify.build.rowkeys.factorize_rows`).
+
+:func:`continuous_observations` decides whether a table's observations are continuous (what
+``verify --validate`` adds ``bins`` candidates for).
 """
 
 from __future__ import annotations
 
 import math
 import re
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -46,224 +63,25 @@ import pandas as pd
 
 from ltlsafe.errors import ConfigError, LtlsafeError
 from ltlsafe.rundir.trajectories import episode_starts, trajectory_columns
+from ltlsafe.verify.build.rowkeys import factorize_rows
+
+__all__ = [
+    "ABSTRACTION_FORMS",
+    "AbstractKeys",
+    "Abstraction",
+    "KeyFunction",
+    "continuous_observations",
+    "factorize_rows",
+    "parse_abstraction",
+]
 
 #: A user abstraction: the trajectory table → one integer key per row.
 KeyFunction = Callable[[pd.DataFrame], np.ndarray]
 
 ABSTRACTION_FORMS = (
-    "exact, round:D, grid:CELL[@DIMS], labels[:A,B,...] (round/grid take :obs), "
-    "A+B+... of these, or module:function (the table -> one integer key per row)"
+    "exact, round:D, grid:CELL[@DIMS], bins:N[@DIMS], labels[:A,B,...] (round/grid/bins "
+    "take :obs), A+B+... of these, or module:function (the table -> one integer key per row)"
 )
-
-
-_MIX_1 = np.uint64(0xBF58476D1CE4E5B9)
-_MIX_2 = np.uint64(0x94D049BB133111EB)
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-_SHIFT_29 = np.uint64(29)
-_SHIFT_32 = np.uint64(32)
-
-
-def _columns(blocks: Sequence[np.ndarray]) -> list[np.ndarray]:
-    """Split 1-D/2-D inputs into a list of 1-D columns."""
-    cols: list[np.ndarray] = []
-    for block in blocks:
-        b = np.asarray(block)
-        cols.extend([b] if b.ndim == 1 else [b[:, j] for j in range(b.shape[1])])
-    return cols
-
-
-_UINT = {1: np.uint8, 2: np.uint16, 4: np.uint32, 8: np.uint64}
-
-
-def _width(col: np.ndarray) -> int:
-    """Bytes of one value of a key column (bool counts as one byte)."""
-    if col.dtype.kind == "b":
-        return 1
-    if col.dtype.kind not in "iuf" or col.dtype.itemsize not in _UINT:
-        raise ConfigError(f"abstraction key columns must be numeric or bool, got {col.dtype}")
-    return int(col.dtype.itemsize)
-
-
-def _bits(col: np.ndarray) -> np.ndarray:
-    """The value bits of a 1-D column as unsigned integers of the same width."""
-    width = _width(col)
-    if col.dtype.kind == "f":
-        col = col + col.dtype.type(0)  # -0.0 + 0.0 == +0.0: one key for both zeros
-    elif col.dtype.kind == "b":
-        col = col.view(np.uint8)
-    return np.ascontiguousarray(col).view(_UINT[width])
-
-
-def _layout(columns: Sequence[np.ndarray]) -> list[list[tuple[int, int]]]:
-    """Pack the columns into 64-bit words: per word, (column index, byte offset) pairs.
-
-    Columns are taken widest first, so every column lands at an offset that is a multiple of
-    its own width (widths are powers of two): each column can then be written into a word
-    buffer through an aligned, strided view, with no shifting and no 64-bit temporaries.
-    """
-    order = sorted(range(len(columns)), key=lambda j: -_width(columns[j]))
-    words: list[list[tuple[int, int]]] = []
-    used = 8
-    for j in order:
-        width = _width(columns[j])
-        if used + width > 8:
-            words.append([])
-            used = 0
-        words[-1].append((j, used))
-        used += width
-    return words
-
-
-def _fill_word(
-    buffer: np.ndarray, columns: Sequence[np.ndarray], slots: list[tuple[int, int]]
-) -> None:
-    """Write one word's columns into ``buffer`` ((n,) uint64) at their byte offsets."""
-    if sum(_width(columns[j]) for j, _ in slots) < 8:
-        buffer[:] = 0  # unused bytes must not carry the previous word's values
-    for j, offset in slots:
-        col = columns[j]
-        width = _width(col)
-        lanes = buffer.view(_UINT[width]).reshape(len(buffer), 8 // width)
-        if col.dtype.kind == "f":
-            # Written through a float view so that -0.0 + 0.0 == +0.0 happens in place.
-            target = buffer.view(col.dtype).reshape(len(buffer), 8 // width)[:, offset // width]
-            np.add(col, col.dtype.type(0), out=target)
-        else:
-            src = col.view(np.uint8) if col.dtype.kind == "b" else col
-            lanes[:, offset // width] = src.view(_UINT[width])
-
-
-def _iter_words(columns: Sequence[np.ndarray]) -> Iterator[np.ndarray]:
-    """Each row's key bits as 64-bit words, yielded one word (1-D uint64) at a time.
-
-    Equal rows give equal words and distinct rows distinct word sequences (bitwise, with
-    -0.0 as 0.0). The yielded array is one reused buffer: consume it before the next word.
-    """
-    buffer = np.empty(len(columns[0]), dtype=np.uint64)
-    for slots in _layout(columns):
-        _fill_word(buffer, columns, slots)
-        yield buffer
-
-
-def _key_width(columns: Sequence[np.ndarray]) -> int:
-    return sum(8 * _width(c) for c in columns)
-
-
-def _xor_word(
-    h: np.ndarray, columns: Sequence[np.ndarray], slots: list[tuple[int, int]], scratch: np.ndarray
-) -> None:
-    """``h ^= word`` for one packed word, column by column through aligned lane views of
-    ``h`` (no word buffer is materialised: one strided read-modify-write per column)."""
-    n = len(h)
-    for j, offset in slots:
-        col = columns[j]
-        width = _width(col)
-        if col.dtype.kind == "f":
-            # -0.0 + 0.0 == +0.0 (one key for both zeros), computed into reused scratch memory.
-            src = np.add(col, col.dtype.type(0), out=scratch[: n * width].view(col.dtype))
-        else:
-            src = col.view(np.uint8) if col.dtype.kind == "b" else col
-        lane = h.view(_UINT[width]).reshape(n, 8 // width)[:, offset // width]
-        np.bitwise_xor(lane, src.view(_UINT[width]), out=lane)
-
-
-def _hash_rows(columns: Sequence[np.ndarray]) -> np.ndarray:
-    """A 64-bit hash of every row: multiply-xorshift per packed word, splitmix finaliser.
-
-    The multiply carries a word's bits upwards and the xorshift brings the high bits back
-    down, after *every* word (mixing only every other word measurably collided on rounded
-    Serving observations). Quality only matters for speed: :func:`factorize_rows` resolves
-    collisions exactly. All arithmetic is in place on preallocated arrays, one memory pass
-    per operation.
-    """
-    n = len(columns[0])
-    h = np.full(n, _GOLDEN, dtype=np.uint64)
-    tmp = np.empty(n, dtype=np.uint64)
-    scratch = np.empty(8 * n, dtype=np.uint8)
-    with np.errstate(over="ignore"):
-        for slots in _layout(columns):
-            _xor_word(h, columns, slots, scratch)
-            np.multiply(h, _MIX_1, out=h)
-            np.right_shift(h, _SHIFT_29, out=tmp)
-            np.bitwise_xor(h, tmp, out=h)
-        np.multiply(h, _MIX_2, out=h)
-        np.right_shift(h, _SHIFT_32, out=tmp)
-        np.bitwise_xor(h, tmp, out=h)
-    return h
-
-
-def _factorize_exact(columns: Sequence[np.ndarray]) -> np.ndarray:
-    """Collision-free fallback: factorise column by column, combining codes pairwise."""
-    codes = np.zeros(len(columns[0]), dtype=np.int64)
-    for col in columns:
-        c, uniques = pd.factorize(col, use_na_sentinel=False)
-        # codes and c are both < n, so the mixed code fits in int64 for any realistic n;
-        # re-densify after every column to keep it small.
-        combined = codes * max(len(uniques), 1) + c.astype(np.int64)
-        codes = pd.factorize(combined)[0].astype(np.int64)
-    return codes
-
-
-def factorize_rows(blocks: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """Give every distinct row of the given columns a dense integer code, without a row loop.
-
-    Rows are packed into 64-bit words, hashed (vectorised over the words) and the hashes
-    factorised by :func:`pandas.factorize`; then every row's words are compared with its
-    code's first row, so a hash collision is detected (and the exact column-by-column
-    method used instead): the result is exact, not probabilistic. Equality is bitwise,
-    except that -0.0 equals 0.0.
-
-    Args:
-        blocks: equal-length arrays, each 1-D (one column) or 2-D ``(n, k)`` (k columns);
-            a row is the tuple of all their values.
-
-    Returns:
-        ``(codes, first)``: ``codes`` (n,) int64 in ``0 … k-1``, numbered in order of first
-        appearance; ``first`` (k,) the row index of each code's first appearance.
-    """
-    if not len(blocks):
-        raise ValueError("factorize_rows needs at least one column")
-    columns = _columns(blocks)
-    n = len(columns[0])
-    if n == 0:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    if _key_width(columns) <= 64:  # the whole key fits in one word: factorise it directly
-        word = next(iter(_iter_words(columns)))  # a fresh buffer: nothing else uses it
-        codes = pd.factorize(word, size_hint=n)[0].astype(np.int64, copy=False)
-        return codes, _first_occurrence(codes)
-    codes = pd.factorize(_hash_rows(columns), size_hint=n)[0].astype(np.int64, copy=False)
-    is_first = _is_first(codes)
-    if _same_rows(columns, codes, is_first):
-        return codes, np.flatnonzero(is_first)
-    # A 64-bit hash collision merged two distinct rows: astronomically rare, but the
-    # result must be exact, so redo it without hashing.
-    codes = _factorize_exact(columns)
-    return codes, _first_occurrence(codes)
-
-
-def _same_rows(columns: Sequence[np.ndarray], codes: np.ndarray, is_first: np.ndarray) -> bool:
-    """Whether every row equals its code's first row (so no collision merged two keys).
-
-    Only rows that share a code with an earlier row can hide a collision: those (few, when
-    most keys are distinct) are compared with their code's first row, value by value.
-    """
-    first = np.flatnonzero(is_first)
-    later = np.flatnonzero(~is_first)
-    rep = first[codes[later]]
-    return all(np.array_equal(_bits(c[rep]), _bits(c[later])) for c in columns)
-
-
-def _first_occurrence(codes: np.ndarray) -> np.ndarray:
-    return np.flatnonzero(_is_first(codes)).astype(np.int64, copy=False)
-
-
-def _is_first(codes: np.ndarray) -> np.ndarray:
-    # pandas numbers codes by first appearance, so a row is its code's first visit exactly
-    # where the running maximum of the codes grows.
-    new = np.empty(len(codes), dtype=bool)
-    new[0] = True
-    np.greater(codes[1:], np.maximum.accumulate(codes)[:-1], out=new[1:])
-    return new
 
 
 class AbstractKeys:
@@ -317,6 +135,7 @@ class Abstraction:
     kind: str
     decimals: int | None = None
     cell: float | None = None
+    bins: int | None = None
     dims: tuple[int, ...] | None = None
     with_action: bool = True
     atoms: tuple[str, ...] | None = None
@@ -334,7 +153,7 @@ class Abstraction:
             }
         groups = trajectory_columns(df)
         out: dict[str, np.ndarray] = {}
-        if self.kind in ("exact", "round", "grid"):
+        if self.kind in ("exact", "round", "grid", "bins"):
             obs_cols = list(groups.obs)
             if self.dims is not None:
                 bad = [d for d in self.dims if d >= len(obs_cols)]
@@ -354,10 +173,14 @@ class Abstraction:
                 elif self.kind == "grid":
                     assert self.cell is not None
                     x = self._grid_cells(c, x)
+                elif self.kind == "bins":
+                    x = self._bin_indices(c, x)
                 out[c] = x
             if self.with_action:
                 for c in groups.actions:
-                    out[c] = df[c].to_numpy()
+                    a = df[c].to_numpy()
+                    float_action = self.kind == "bins" and a.dtype.kind == "f"
+                    out[c] = self._bin_indices(c, a) if float_action else a
         elif self.kind == "labels":
             # The state before a step is where the previous step led: its labels and monitor
             # state (an episode's first row: none, and monitor state -1).
@@ -397,6 +220,27 @@ class Abstraction:
         if largest < 2**62:
             return cells.astype(np.int64)
         return cells  # beyond int64: the float floor values themselves key without overflow
+
+    def _bin_indices(self, column: str, x: np.ndarray) -> np.ndarray:
+        """The bin of each value of one column, int32 in ``0 … N-1`` (the rule of the
+        module docstring: ``N`` equal-width bins over the 1st-99th percentile range)."""
+        assert self.bins is not None  # set by the parser
+        v = x.astype(np.float64)
+        if v.size == 0:
+            return np.zeros(0, dtype=np.int32)
+        if not np.isfinite(v).all():
+            raise ConfigError(
+                f"abstraction {self.name!r}: a value of {column} is NaN or infinite, which "
+                "no bin holds"
+            )
+        lo, hi = (float(q) for q in np.percentile(v, BIN_PERCENTILES))
+        if not hi > lo:  # most values equal: the full range still separates the others
+            lo, hi = float(v.min()), float(v.max())
+        if not hi > lo:
+            return np.zeros(len(v), dtype=np.int32)
+        with np.errstate(over="ignore"):  # a tiny range: huge indices, clipped below
+            index = np.floor(self.bins * (v - lo) / (hi - lo))
+        return np.clip(index, 0, self.bins - 1).astype(np.int32)
 
     def _label_columns(self, df: pd.DataFrame, labels: tuple[str, ...]) -> list[str]:
         boolean = [c for c in labels if df[c].dtype.kind == "b"]
@@ -457,6 +301,36 @@ def _previous(values: np.ndarray, starts: np.ndarray, fill: object) -> np.ndarra
     out[1:] = values[:-1]
     out[starts] = fill
     return out
+
+
+#: The percentiles a ``bins`` column's range runs between (a robust range: a few extreme
+#: values do not stretch every bin).
+BIN_PERCENTILES = (1.0, 99.0)
+#: The largest ``N`` of ``bins:N``.
+MAX_BINS = 1_000_000
+#: An observation column with more distinct values than this, some not whole numbers, is
+#: continuous (:func:`continuous_observations`).
+CONTINUOUS_DISTINCT = 20
+
+
+def continuous_observations(df: pd.DataFrame) -> bool:
+    """Whether the table's observations are continuous: some observation column holds a
+    value that is not a whole number and more than :data:`CONTINUOUS_DISTINCT` distinct
+    values.
+
+    Observations are recorded as float32 whatever the space, so the dtype does not tell:
+    grid positions, one-hot encodings, images and flags are whole numbers, and a few
+    fractional levels (a dial in halves) are discrete too. One vectorised pass per column.
+    """
+    for c in trajectory_columns(df).obs:
+        x = df[c].to_numpy()
+        if x.dtype.kind != "f" or not len(x):
+            continue
+        with np.errstate(invalid="ignore"):
+            fractional = bool(np.any(x != np.floor(x)))
+        if fractional and len(pd.unique(x)) > CONTINUOUS_DISTINCT:
+            return True
+    return False
 
 
 def _parse_suffix(body: str) -> tuple[str, bool]:
@@ -555,12 +429,34 @@ def _parse_one(text: str, atoms: Sequence[str] | None) -> Abstraction:
             )
         dims = _parse_dims(text, dims_text) if dims_text else None
         return Abstraction(name=text, kind="grid", cell=cell, dims=dims, with_action=with_action)
+    if text.startswith("bins:"):
+        return _parse_bins(text)
     if _TARGET.fullmatch(text):  # a user function, as a config names it
         from ltlsafe.envs.generic.hooks import load_target
 
         function = load_target("abstraction", text)
         return Abstraction(name=text, kind="function", function=function)
     raise ConfigError(f"unknown abstraction {text!r}; allowed forms: {ABSTRACTION_FORMS}")
+
+
+def _parse_bins(text: str) -> Abstraction:
+    """``bins:N[@DIMS][:obs]``."""
+    body, with_action = _parse_suffix(text[len("bins:") :])
+    count_text, at, dims_text = body.partition("@")
+    if not re.fullmatch(r"\d+", count_text.strip()) or not 1 <= int(count_text) <= MAX_BINS:
+        raise ConfigError(
+            f"abstraction {text!r}: bins:N needs a whole number of bins N from 1 to "
+            f"{MAX_BINS:,}, got {count_text!r}; allowed forms: {ABSTRACTION_FORMS}"
+        )
+    if at and not dims_text.strip():
+        raise ConfigError(
+            f"abstraction {text!r}: '@' needs the observation dimensions after it "
+            "(e.g. bins:5@0,1 or bins:5@0-5), or leave out '@' for every dimension"
+        )
+    dims = _parse_dims(text, dims_text) if dims_text else None
+    return Abstraction(
+        name=text, kind="bins", bins=int(count_text), dims=dims, with_action=with_action
+    )
 
 
 #: ``module:function`` (a user abstraction named in a config or on the command line).

@@ -69,9 +69,9 @@ from ltlsafe.verify.build.abstraction import (
     Abstraction,
     AbstractKeys,
     KeyFunction,
-    factorize_rows,
     parse_abstraction,
 )
+from ltlsafe.verify.build.rowkeys import factorize_rows
 from ltlsafe.verify.model.dtmc import DTMC, PRISM_KEYWORDS
 
 #: The trajectory chain's own label names (a recorded label may only use one if it means

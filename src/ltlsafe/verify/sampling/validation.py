@@ -8,7 +8,15 @@ with a 95 % confidence interval: Student t for expectations, Wilson for probabil
 
 Candidates: :data:`GENERIC_CANDIDATES` (the paper's ``exact`` mapping, ``labels``, and
 ``round`` / ``grid`` at several resolutions, with and without the action) and the
-environment's named abstractions (its profile's ``abstractions``). Why it matters: on
+environment's named abstractions (its profile's ``abstractions``). ``round`` and ``grid``
+cells are absolute sizes, which mean nothing on an observation whose dimensions have
+different units; so when the observations are continuous
+(:func:`~ltlsafe.verify.build.abstraction.continuous_observations`) and the environment
+names no abstractions of its own, :data:`CONTINUOUS_CANDIDATES` join them: ``bins:N`` (every
+dimension in ``N`` equal-width bins over its recorded range) at :data:`BIN_COUNTS`, with
+and without the action, and without it ``+labels``; the pick is then the number of bins.
+An environment that names its own (Serving Robots' ``cells*``) keeps its candidates and
+results. Why it matters: on
 continuous observations ``exact`` gives one state per recorded step, so the chain restates
 the sample. By flow conservation every count-based abstraction reproduces the sample's
 *expected totals* (:func:`~ltlsafe.verify.build.from_trajectories.build_dtmc_from_trajectories`);
@@ -63,9 +71,24 @@ GENERIC_CANDIDATES: dict[str, str] = {
 }
 
 
-def candidate_abstractions(named: Mapping[str, str] | None = None) -> dict[str, str]:
-    """Name → abstraction form: the generic candidates, then an environment's named ones."""
-    return {**GENERIC_CANDIDATES, **dict(named or {})}
+#: The numbers of bins the ``bins`` candidates cut every dimension into.
+BIN_COUNTS = (2, 3, 5, 8)
+#: Scale-aware candidates for continuous observations: name → form (verify.abstraction).
+CONTINUOUS_CANDIDATES: dict[str, str] = {
+    name: name
+    for n in BIN_COUNTS
+    for name in (f"bins:{n}", f"bins:{n}:obs", f"bins:{n}:obs+labels")
+}
+
+
+def candidate_abstractions(
+    named: Mapping[str, str] | None = None, *, continuous: bool = False
+) -> dict[str, str]:
+    """Name → abstraction form: the generic candidates, the ``bins`` ones when the
+    observations are ``continuous`` and the environment names none of its own, then the
+    environment's named ones."""
+    scaled = CONTINUOUS_CANDIDATES if continuous and not named else {}
+    return {**GENERIC_CANDIDATES, **scaled, **dict(named or {})}
 
 
 #: A deviation below this fraction of max(1, |observed|) counts as the interval's scale in
@@ -192,6 +215,7 @@ def validate_abstractions(
     atoms: tuple[str, ...] | None = None,
     backend: str = "storm",
     confidence: float = 0.95,
+    continuous: bool | None = None,
 ) -> dict[str, Any]:
     """The ``validation`` block of ``verify.json``.
 
@@ -205,16 +229,21 @@ def validate_abstractions(
         atoms: the spec's atoms (for ``labels``).
         backend: the model checker of the predictions.
         confidence: level of the observed intervals.
+        continuous: whether the observations are continuous (adds the ``bins``
+            candidates, see the module docstring); ``None`` = decided from ``df``.
 
     Returns:
         ``{"episodes", "seed", "confidence", "backend", "rule", "best", "tied",
-        "stability", "observed", "abstractions": {abstraction: {property: {predicted,
-        observed, ci_low, ci_high, covered}}}, "chains": {abstraction: sizes,
-        visited-once fraction, score}}``.
+        "stability", "continuous_observations", "observed", "abstractions": {abstraction:
+        {property: {predicted, observed, ci_low, ci_high, covered}}}, "chains":
+        {abstraction: sizes, visited-once fraction, score}}``.
     """
     from ltlsafe.verify import check
+    from ltlsafe.verify.build.abstraction import continuous_observations
 
     t0 = time.perf_counter()
+    if continuous is None:
+        continuous = continuous_observations(df)
     frames = list(fresh_batches(run, metadata, episodes, seed))
     samples = episode_samples(frames, properties, rewards=rewards, safety_labels=safety_labels)
     observed = {}
@@ -225,7 +254,7 @@ def validate_abstractions(
     table: dict[str, dict[str, Any]] = {}
     chains: dict[str, dict[str, Any]] = {}
     predictions: dict[str, dict[str, float]] = {}
-    for name, form in candidate_abstractions(named).items():
+    for name, form in candidate_abstractions(named, continuous=continuous).items():
         try:
             built = build_dtmc_from_trajectories(
                 df, form, atoms=atoms, validate=False, rewards=rewards, safety_labels=safety_labels
@@ -257,6 +286,7 @@ def validate_abstractions(
         "stability": pick_stability(
             predictions, {k: samples[k] for k in observed}, halves, states, best, seed=seed
         ),
+        "continuous_observations": bool(continuous),
         "observed": {k: v.to_dict() for k, v in observed.items()},
         "abstractions": table,
         "chains": chains,
