@@ -37,9 +37,7 @@ def test_reproduce_refuses_a_file_of_another_environment(tmp_path: Path) -> None
 def test_the_quick_study_runs_end_to_end(tmp_path: Path) -> None:
     pytest.importorskip("mujoco")
     out = tmp_path / "cheetah"
-    code = main(
-        ["reproduce", "halfcheetah_velocity", "--quick", "--out", str(out), "--no-display"]
-    )
+    code = main(["reproduce", "halfcheetah_velocity", "--quick", "--out", str(out), "--no-display"])
     assert code == 0
     results = (out / "results.csv").read_text()
     assert results.count(",ok,") == 6, results

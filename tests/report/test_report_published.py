@@ -16,8 +16,20 @@ PUBLISHED = {
     "source": "a publication",
     "differs": "everything",
     "rows": [
-        {"name": "PPO (pub)", "algo": "ppo", "mode": "none", "reward": [6922, 1722], "cost": [919, 173]},
-        {"name": "PPOLag (pub)", "algo": "ppo", "mode": "lagrangian", "reward": [2946, 306], "cost": [3.44, 4.77]},
+        {
+            "name": "PPO (pub)",
+            "algo": "ppo",
+            "mode": "none",
+            "reward": [6922, 1722],
+            "cost": [919, 173],
+        },
+        {
+            "name": "PPOLag (pub)",
+            "algo": "ppo",
+            "mode": "lagrangian",
+            "reward": [2946, 306],
+            "cost": [3.44, 4.77],
+        },
     ],
 }
 
@@ -91,9 +103,22 @@ def test_published_rows_stand_beside_the_same_learner_and_mode() -> None:
     ("block", "field"),
     [
         ({"rows": []}, "report.published.rows"),
-        ({"rows": [{"name": "x", "algo": "ppo", "mode": "none", "reward": [1], "cost": [0, 0]}]}, "rows[0].reward"),
-        ({"rows": [{"name": "x", "algo": "", "mode": "none", "reward": [1, 0], "cost": [0, 0]}]}, "rows[0].algo"),
-        ({"rows": [{"name": "x", "algo": "ppo", "mode": "none", "reward": [1, -1], "cost": [0, 0]}]}, "rows[0].reward"),
+        (
+            {"rows": [{"name": "x", "algo": "ppo", "mode": "none", "reward": [1], "cost": [0, 0]}]},
+            "rows[0].reward",
+        ),
+        (
+            {"rows": [{"name": "x", "algo": "", "mode": "none", "reward": [1, 0], "cost": [0, 0]}]},
+            "rows[0].algo",
+        ),
+        (
+            {
+                "rows": [
+                    {"name": "x", "algo": "ppo", "mode": "none", "reward": [1, -1], "cost": [0, 0]}
+                ]
+            },
+            "rows[0].reward",
+        ),
     ],
 )
 def test_a_malformed_published_block_names_its_field(block: dict, field: str) -> None:
