@@ -22,6 +22,7 @@ import contextlib
 import copy
 import importlib
 import importlib.util
+import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -86,10 +87,30 @@ def ensure_registered(env_id: str) -> None:
     )
 
 
+def _route_mujoco_warnings(env_id: str) -> None:
+    """Send MuJoCo's warnings through Python's :mod:`warnings` (once per message) before a
+    MuJoCo environment is built.
+
+    MuJoCo prints its warnings to stdout; Gymnasium's HalfCheetah-v5 model uses a compiler
+    attribute MuJoCo 3.3+ deprecates, so every copy of every run printed the same notice
+    (a sweep thousands of times). A user's own handler is kept.
+    """
+    spec = gymnasium.spec(env_id) if env_id in gymnasium.registry else None
+    if spec is None or "mujoco" not in str(spec.entry_point):
+        return
+    try:
+        import mujoco
+    except ImportError:  # gymnasium.make says what is missing
+        return
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(lambda text: warnings.warn(f"MuJoCo: {text}", stacklevel=2))
+
+
 def gym_make(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> gymnasium.Env[Any, Any]:
     """``gymnasium.make(env_id, **env_kwargs)`` with one-line errors naming the field."""
     ensure_registered(env_id)
     kwargs = dict(env_kwargs or {})
+    _route_mujoco_warnings(env_id)
     try:
         return gymnasium.make(env_id, **kwargs)
     except LtlsafeError:
