@@ -87,7 +87,7 @@ class TrainConfig:
     """Initial Lagrange multiplier λ (≥ 0) in mode ``lagrangian`` (OmniSafe's default)."""
 
     lagrangian_lr: float = DEFAULT_LR
-    """Learning rate of λ: λ ← max(0, λ + lr·(mean episode cost − cost_limit)) before each PPO update."""
+    """Learning rate of λ: λ ← max(0, λ + lr·(mean episode cost − cost_limit)) before each PPO update (SAC, TD3: after each train_freq rollout in which episodes finished)."""
 
     cost_limit: float = DEFAULT_COST_LIMIT
     """Budget d on the mean cost per episode in mode ``lagrangian`` (0 = the spec is a hard constraint)."""

@@ -2,10 +2,11 @@
 
 ``algo`` names one row of :data:`ALGORITHMS`: the Stable-Baselines3 (or sb3-contrib) class,
 whether it learns on-policy (from a rollout buffer that the Lagrangian re-shapes) or
-off-policy (from a replay buffer), the action spaces it accepts, and which of the config's
-PPO fields it takes (:data:`ROLLOUT_FIELDS`). A PPO field the algorithm lacks is refused
-when set to a non-default value (never silently ignored); the algorithm's other
-hyperparameters go through ``algo_kwargs``.
+off-policy (from a replay buffer), whether mode ``lagrangian`` trains it with a cost critic
+(SAC and TD3: :mod:`ltlsafe.rollout.cost_critic`), the action spaces it accepts, and which
+of the config's PPO fields it takes (:data:`ROLLOUT_FIELDS`). A PPO field the algorithm
+lacks is refused when set to a non-default value (never silently ignored); the algorithm's
+other hyperparameters go through ``algo_kwargs``.
 
 This module sits in the config layer (beside :mod:`ltlsafe.config`): validation, loading a
 model (:mod:`ltlsafe.rollout.model_io`) and training (:mod:`ltlsafe.train.algorithms`) all
@@ -58,6 +59,9 @@ class Algorithm:
         actions: The action space kinds it accepts (``Discrete``, ``MultiDiscrete``, ``Box``).
         fields: The PPO fields (:data:`ROLLOUT_FIELDS`) it takes, under the same names.
         package: The distribution that provides it (for the error when it is missing).
+        cost_critic: Mode ``lagrangian`` trains it with a cost critic beside its reward
+            critic (the off-policy Lagrangian); the class is then the one of
+            :func:`ltlsafe.rollout.model_io.learner_class`, not :attr:`target`.
     """
 
     name: str
@@ -66,6 +70,7 @@ class Algorithm:
     actions: tuple[str, ...]
     fields: tuple[str, ...]
     package: str = "stable-baselines3"
+    cost_critic: bool = False
 
 
 _ALL = ROLLOUT_FIELDS
@@ -93,8 +98,12 @@ ALGORITHMS: dict[str, Algorithm] = {
             "sb3-contrib",
         ),
         Algorithm("maskable_ppo", "sb3_contrib:MaskablePPO", True, _DISCRETE, _ALL, "sb3-contrib"),
-        Algorithm("sac", "stable_baselines3:SAC", False, ("Box",), ("batch_size",)),
-        Algorithm("td3", "stable_baselines3:TD3", False, ("Box",), ("batch_size",)),
+        Algorithm(
+            "sac", "stable_baselines3:SAC", False, ("Box",), ("batch_size",), cost_critic=True
+        ),
+        Algorithm(
+            "td3", "stable_baselines3:TD3", False, ("Box",), ("batch_size",), cost_critic=True
+        ),
         Algorithm("tqc", "sb3_contrib:TQC", False, ("Box",), ("batch_size",), "sb3-contrib"),
         Algorithm(
             "dqn", "stable_baselines3:DQN", False, ("Discrete",), ("batch_size", "max_grad_norm")
@@ -114,6 +123,8 @@ ALGORITHMS: dict[str, Algorithm] = {
 ALGO_NAMES = tuple(ALGORITHMS)
 #: The learners whose rollout buffer the Lagrangian re-shapes.
 ON_POLICY = tuple(a.name for a in ALGORITHMS.values() if a.on_policy)
+#: The learners mode ``lagrangian`` trains: on-policy ones, and those with a cost critic.
+LAGRANGIAN = tuple(a.name for a in ALGORITHMS.values() if a.on_policy or a.cost_critic)
 
 
 def get_algorithm(name: str) -> Algorithm:
@@ -180,7 +191,7 @@ def check_fields(
 
 
 def check_support(name: str, *, action_space: str, mode: str) -> None:
-    """Refuse a learner on an action space it cannot act in, or under the Lagrangian off-policy.
+    """Refuse a learner on an action space it cannot act in, or in a mode it cannot train in.
 
     Args:
         name: The ``algo`` value.
@@ -198,10 +209,10 @@ def check_support(name: str, *, action_space: str, mode: str) -> None:
             f"environment's actions are {action_space}; learners for {action_space}: "
             f"{', '.join(fitting)}"
         )
-    if mode == "lagrangian" and not algo.on_policy:
+    if mode == "lagrangian" and name not in LAGRANGIAN:
         raise ConfigError(
-            f"mode: 'lagrangian' re-shapes an on-policy rollout and {name!r} learns "
-            f"off-policy; use algo {', '.join(ON_POLICY)} for the Lagrangian, or mode "
+            f"mode: 'lagrangian' has no form for algo {name!r} (it needs an on-policy "
+            f"learner or one with a cost critic); use algo {', '.join(LAGRANGIAN)}, or mode "
             "penalty/shield with this learner"
         )
 

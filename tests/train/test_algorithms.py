@@ -143,7 +143,13 @@ def test_a2c_takes_its_fields_and_no_rollout_size_check() -> None:
             "Discrete; learners for Discrete: ppo, a2c, trpo, maskable_ppo, dqn, qrdqn",
         ),
         ("td3", "none", "'td3' acts in Box"),
-        ("dqn", "lagrangian", "mode: 'lagrangian' re-shapes an on-policy rollout and 'dqn'"),
+        (
+            "dqn",
+            "lagrangian",
+            "mode: 'lagrangian' has no form for algo 'dqn' .*; use algo ppo, a2c, trpo, "
+            "maskable_ppo, sac, td3, or mode penalty/shield with this learner",
+        ),
+        ("qrdqn", "lagrangian", "mode: 'lagrangian' has no form for algo 'qrdqn'"),
     ],
 )
 def test_unsupported_combinations_are_one_line_errors(

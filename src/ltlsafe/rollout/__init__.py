@@ -10,6 +10,8 @@ Below ``train`` and ``verify``, which both run policies:
   shield's tie-break rule;
 * :mod:`.episodes` — one episode per copy, recorded as trajectory rows;
 * :mod:`.model_io` — the one place models are loaded;
+* :mod:`.cost_critic` — SAC and TD3 with a cost critic, the off-policy Lagrangian's learners
+  (here, below ``train``, because loading a run's model must know their classes);
 * :mod:`.sb3_hooks` — the policy's action probabilities (the shield's tie-break);
 * :mod:`.facts` — what verification reads from a run folder (:class:`~ltlsafe.rollout.facts.RunFacts`).
 

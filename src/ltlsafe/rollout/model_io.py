@@ -1,7 +1,10 @@
 """Loading a run's ``model.zip`` (a Stable-Baselines3 or sb3-contrib model), with one-line errors.
 
-The class is the run's learner: ``algo`` in the ``config.json`` beside the file (PPO for a
-run older than the key, or a file outside a run folder), or the ``algo`` argument.
+The class is the run's learner (:func:`learner_class`): ``algo`` in the ``config.json``
+beside the file (PPO for a run older than the key, or a file outside a run folder), or the
+``algo`` argument; a Lagrangian run of a learner with a cost critic (``sac``, ``td3``) is
+that learner's cost-critic class (:mod:`ltlsafe.rollout.cost_critic`), told by the
+``mode`` saved beside it.
 
 ``model.zip`` is Stable-Baselines3's format, and SB3 unpickles part of it (cloudpickle in
 the ``data`` member, ``torch.load`` for the weights): loading a model can run code stored
@@ -67,18 +70,51 @@ def check_model_file(path: str | os.PathLike[str]) -> Path:
     return p
 
 
-def run_algo(path: str | os.PathLike[str]) -> str:
-    """The ``algo`` of the run whose ``model.zip`` is ``path`` (``ppo`` when none is saved)."""
+def _run_field(path: str | os.PathLike[str], key: str, default: str) -> str:
+    """A text field of the ``config.json`` beside ``path`` (``default`` when there is none)."""
     config = Path(path).parent / "config.json"
     try:
         data = json.loads(config.read_text(encoding="utf-8"))
     except (OSError, ValueError):
-        return "ppo"
-    algo = data.get("algo", "ppo") if isinstance(data, dict) else "ppo"
-    return algo if isinstance(algo, str) else "ppo"
+        return default
+    value = data.get(key, default) if isinstance(data, dict) else default
+    return value if isinstance(value, str) else default
 
 
-def load_model(path: str | os.PathLike[str], *, env: Any = None, algo: str | None = None) -> Any:
+def run_algo(path: str | os.PathLike[str]) -> str:
+    """The ``algo`` of the run whose ``model.zip`` is ``path`` (``ppo`` when none is saved)."""
+    return _run_field(path, "algo", "ppo")
+
+
+def run_mode(path: str | os.PathLike[str]) -> str:
+    """The constraint ``mode`` of the run whose ``model.zip`` is ``path`` (``none`` if unsaved)."""
+    return _run_field(path, "mode", "none")
+
+
+def learner_class(algo: str, mode: str = "none") -> Any:
+    """The class a run of ``algo`` in ``mode`` trains, saves and loads.
+
+    The table's class (:func:`ltlsafe.learners.algorithm_class`), except in mode
+    ``lagrangian`` for a learner with a cost critic: its class of
+    :data:`ltlsafe.rollout.cost_critic.LAGRANGIAN_LEARNERS` (imported only then).
+
+    Raises:
+        ConfigError: An unknown ``algo``, or its package is missing.
+    """
+    if mode == "lagrangian" and get_algorithm(algo).cost_critic:
+        from ltlsafe.rollout.cost_critic import LAGRANGIAN_LEARNERS
+
+        return LAGRANGIAN_LEARNERS[algo]
+    return algorithm_class(algo)
+
+
+def load_model(
+    path: str | os.PathLike[str],
+    *,
+    env: Any = None,
+    algo: str | None = None,
+    mode: str | None = None,
+) -> Any:
     """Load a model of the run's learner on the CPU, checked first; with ``env``, check it fits.
 
     Only load models from a trusted source (:data:`TRUST_NOTE`).
@@ -89,6 +125,8 @@ def load_model(path: str | os.PathLike[str], *, env: Any = None, algo: str | Non
             and ``action_space``, e.g. the run's ``ConstrainedVecEnv``); the model's
             spaces must equal its spaces.
         algo: The learner (an ``algo`` value); default :func:`run_algo`.
+        mode: The run's constraint mode; default :func:`run_mode` (it decides the class of
+            a Lagrangian SAC or TD3 run, :func:`learner_class`).
 
     Returns:
         The loaded model (``stable_baselines3.PPO`` for a PPO run).
@@ -99,7 +137,7 @@ def load_model(path: str | os.PathLike[str], *, env: Any = None, algo: str | Non
     """
     p = check_model_file(path)
     name = run_algo(p) if algo is None else algo
-    cls = algorithm_class(get_algorithm(name).name)
+    cls = learner_class(get_algorithm(name).name, run_mode(p) if mode is None else mode)
     try:
         model = cls.load(p, device="cpu")
     except Exception as exc:  # SB3/torch/pickle raise anything on a malformed archive

@@ -11,6 +11,11 @@ statistics. The whole step is kept as one :class:`~ltlsafe.safety.layer.StepReco
 episode ended get a non-empty info dict. With a :class:`~ltlsafe.rollout.shaping.
 PotentialShaping`, the rewards handed to SB3 also carry the potential-based shaping term
 (the record keeps the environment's and the constraint's rewards without it).
+
+The learner's reward is the layer's (``r − coef·c`` in mode ``penalty``, ``r − λ·c`` in mode
+``lagrangian``), except with ``separate_cost``: a learner with a cost critic
+(:mod:`ltlsafe.rollout.cost_critic`) gets the environment's reward, and every copy's info
+carries the step's cost, ``infos[i]["cost"]``, for its replay buffer.
 """
 
 from __future__ import annotations
@@ -45,6 +50,9 @@ class ConstrainedVecEnv(VecEnv):
         layer: The constraint layer for ``core.num_envs`` copies.
         seed: Base seed of the copies (copy i gets seed + i) when SB3 does not seed them.
         shaping: Potential-based shaping of the learner's reward, or ``None``.
+        separate_cost: Hand the learner the environment's reward (with ``shaping``'s term)
+            and each step's cost in ``infos[i]["cost"]``, instead of the layer's shaped
+            reward: the off-policy Lagrangian's critics learn the two apart.
     """
 
     def __init__(
@@ -54,10 +62,13 @@ class ConstrainedVecEnv(VecEnv):
         *,
         seed: int | None = None,
         shaping: PotentialShaping | None = None,
+        separate_cost: bool = False,
     ) -> None:
         self.core = core
         self.layer = layer
         self.shaping = shaping
+        #: The learner gets the unshaped reward and ``infos[i]["cost"]`` (see the class).
+        self.separate_cost = bool(separate_cost)
         n = int(core.num_envs)
         space = core.single_action_space
         self.nvec = sub_action_counts(space)
@@ -144,11 +155,15 @@ class ConstrainedVecEnv(VecEnv):
         obs, reward, terminated, truncated, labels, extras = self.core.step(executed.actions)
         record = self.layer.after_step(executed, reward, terminated, truncated, labels, extras)
         self.record = record
-        learner_reward = record.reward
+        learner_reward = record.env_reward if self.separate_cost else record.reward
         if self.shaping is not None:
             learner_reward = learner_reward + self.shaping.term()
         dones = record.done
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        infos: list[dict[str, Any]]
+        if self.separate_cost:
+            infos = [{"cost": c} for c in record.cost.tolist()]
+        else:
+            infos = [{} for _ in range(self.num_envs)]
         out_obs = self.layer.observe(obs)
         if dones.any():
             self._episode_infos(record, out_obs, infos)
@@ -177,7 +192,7 @@ class ConstrainedVecEnv(VecEnv):
                 "shield_failures": int(ep["shield_failures"][j]),
             }
             self.finished.append(episode)
-            infos[i] = {
+            infos[i] |= {
                 "terminal_observation": out_obs[i].copy(),
                 "TimeLimit.truncated": bool(record.truncated[i]),
                 "episode": episode,

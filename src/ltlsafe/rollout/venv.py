@@ -18,6 +18,7 @@ from gymnasium import spaces
 
 from ltlsafe.config import TrainConfig, make_core
 from ltlsafe.errors import ConfigError
+from ltlsafe.learners import get_algorithm
 
 __all__ = ["build_layer", "build_venv", "seed_everything"]
 
@@ -106,7 +107,11 @@ def box_shield(config: TrainConfig, core: Any, layer: Any) -> Any:
 
 
 def build_venv(config: TrainConfig, num_envs: int | None = None, seed: int | None = None) -> Any:
-    """The batched core of ``config`` behind the constraint layer, as an SB3 ``VecEnv``."""
+    """The batched core of ``config`` behind the constraint layer, as an SB3 ``VecEnv``.
+
+    A Lagrangian run of a learner with a cost critic gets the reward and the cost apart
+    (``separate_cost``); every other run, the layer's shaped reward.
+    """
     from ltlsafe.rollout.shaping import PotentialShaping
     from ltlsafe.rollout.vec_env import ConstrainedVecEnv
 
@@ -118,4 +123,5 @@ def build_venv(config: TrainConfig, num_envs: int | None = None, seed: int | Non
         build_layer(config, core),
         seed=config.seed if seed is None else seed,
         shaping=shaping,
+        separate_cost=config.mode == "lagrangian" and get_algorithm(config.algo).cost_critic,
     )

@@ -1,4 +1,4 @@
-"""Lagrangian mode (PPO-Lagrangian for discrete actions): a learned penalty λ ≥ 0.
+"""Lagrangian mode: a learned penalty λ ≥ 0 (PPO-Lagrangian; SAC-Lag and TD3-Lag).
 
 The constrained problem ``max J_r  s.t.  J_c ≤ d`` (``J_c`` the mean episode cost, ``d`` the
 cost limit) is solved by alternating a policy step on ``r − λ·c`` with a dual step on λ. The
@@ -14,6 +14,10 @@ The policy side shapes the reward as ``r − λ·c``. With SB3's PPO this is the
 discrete-action PPO-Lagrangian: the advantage of ``r − λ·c`` equals ``A_r − λ·A_c`` when one
 critic learns the shaped return. OmniSafe's ``(A_r − λA_c)/(1 + λ)`` only rescales the
 objective by ``1/(1 + λ)`` (a step-size change) and would need a custom PPO with two critics.
+
+The off-policy learners (SAC, TD3) take the same dual step, on the episodes finished since
+the last one, but do not learn from ``r − λ·c``: a replay buffer would keep old λs in its
+rewards. Their actor weighs a cost critic by λ instead (:mod:`ltlsafe.rollout.cost_critic`).
 """
 
 from __future__ import annotations

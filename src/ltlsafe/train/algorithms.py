@@ -4,8 +4,10 @@
 common settings (learning rate, γ, seed, policy and network) for every learner, the PPO
 fields the learner takes (:attr:`~ltlsafe.learners.Algorithm.fields`, under the same
 names), then ``algo_kwargs``. The constraint lives in the environment wrapper, so penalty,
-shield and product observations work with every learner; the Lagrangian's rollout
-re-shaping needs an on-policy one (refused earlier, by the config).
+shield and product observations work with every learner. The Lagrangian re-shapes an
+on-policy learner's rollout; SAC and TD3 get their cost-critic class instead
+(:func:`ltlsafe.rollout.model_io.learner_class`); the other off-policy learners are refused
+earlier, by the config.
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ from typing import Any
 
 from ltlsafe.config import TrainConfig
 from ltlsafe.errors import ConfigError
-from ltlsafe.learners import algorithm_class, get_algorithm
+from ltlsafe.learners import get_algorithm
+from ltlsafe.rollout.model_io import learner_class
 
 __all__ = ["DEFAULT_BUFFER", "effective_policy", "make_model", "policy_spec"]
 
@@ -73,7 +76,7 @@ def make_model(config: TrainConfig, venv: Any, tensorboard_log: str | None = Non
         ConfigError: The learner's package is missing, or its class refuses an argument
             (an unknown or out-of-range ``algo_kwargs`` entry), named in one line.
     """
-    cls = algorithm_class(config.algo)
+    cls = learner_class(config.algo, config.mode)
     policy, policy_kwargs = policy_spec(config)
     try:
         return cls(

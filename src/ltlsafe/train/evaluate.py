@@ -91,7 +91,8 @@ def evaluate(
     seed_everything(seed)
     venv = build_venv(config, num_envs=episodes, seed=seed)
     if venv.lagrangian is not None:
-        # The recorded ``reward`` is what the agent was trained on at the end: r − λ_final·c.
+        # The recorded ``reward`` is the Lagrangian's reward at the end, r − λ_final·c (what
+        # PPO-Lagrangian trained on; SAC-Lag and TD3-Lag weigh their two critics by it).
         venv.lagrangian.value = _final_lambda(run, venv.lagrangian.value)
     model = None
     if policy == MODEL:

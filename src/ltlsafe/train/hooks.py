@@ -6,6 +6,13 @@
   the new λ and recomputes its advantages with the buffer's own
   ``compute_returns_and_advantage``, and writes one row of ``progress.csv``.
 
+  With a cost-critic learner (SAC, TD3: the VecEnv's ``separate_cost``) nothing is
+  re-shaped: at the end of each rollout (every ``train_freq`` steps, before the gradient
+  steps that follow it) in which at least one episode finished since the last dual step, λ
+  takes one step on those episodes' mean cost, and the learner's ``lagrangian_lambda`` is
+  set to it. No step is taken before the learner's ``learning_starts``: the warm-up's
+  random actions say nothing about the policy's cost (their episodes are skipped).
+
 The SB3 behaviour it relies on is pinned by a test (``tests/train/test_hooks.py``): the
 advantages after re-shaping equal a fresh GAE computation on the re-shaped rewards.
 """
@@ -25,7 +32,7 @@ from ltlsafe.rundir import progress_csv
 
 
 class ConstraintCallback(BaseCallback):
-    """λ updates before each PPO update, and ``progress.csv`` rows, once per rollout.
+    """λ updates before each update that uses λ, and ``progress.csv`` rows, once per rollout.
 
     Args:
         venv: The training env (:class:`~ltlsafe.rollout.vec_env.ConstrainedVecEnv`).
@@ -46,22 +53,38 @@ class ConstraintCallback(BaseCallback):
         self._last_steps = 0
         self._interventions_seen = 0
         self._failures_seen = 0
+        #: λ after each dual step (on-policy: after each rollout, changed or not).
         self.lambda_history: list[float] = []
+        #: The off-policy Lagrangian: λ enters a cost-critic learner's actor loss.
+        self._critic_form = venv.lagrangian is not None and bool(
+            getattr(venv, "separate_cost", False)
+        )
+        #: Of ``venv.finished``, the episodes the off-policy dual step has already seen.
+        self._dual_seen = 0
+
+    def _on_training_start(self) -> None:
+        if self._critic_form:
+            self.model.lagrangian_lambda = self.venv.lagrangian.value  # type: ignore[attr-defined]
 
     def _on_rollout_start(self) -> None:
         self._costs = []
 
     def _on_step(self) -> bool:
-        if self.venv.lagrangian is not None:
+        if self.venv.lagrangian is not None and not self._critic_form:
             self._costs.append(self.venv.record.cost.copy())
         return True
 
     def _on_rollout_end(self) -> None:
+        if self._critic_form:
+            self._dual_step_off_policy()
         if self.row_every and self.num_timesteps - self._last_steps < self.row_every:
             return  # the episodes wait in the venv for the next row
         episodes = self.venv.drain_episodes()
+        self._dual_seen = 0
         lam = float("nan")
-        if self.venv.lagrangian is not None:
+        if self._critic_form:
+            lam = self.venv.lagrangian.value
+        elif self.venv.lagrangian is not None:
             old = self.venv.lagrangian.value
             if episodes:
                 self.venv.lagrangian.update(float(np.mean([e["cost"] for e in episodes])))
@@ -73,7 +96,19 @@ class ConstraintCallback(BaseCallback):
 
     def _on_training_end(self) -> None:
         if self.row_every and self.num_timesteps > self._last_steps:
-            self._write_row(self.venv.drain_episodes(), float("nan"))  # the steps since
+            lam = self.venv.lagrangian.value if self._critic_form else float("nan")
+            self._write_row(self.venv.drain_episodes(), lam)  # the steps since
+
+    def _dual_step_off_policy(self) -> None:
+        """One dual step on the episodes finished since the last, once learning has started."""
+        lagrangian = self.venv.lagrangian
+        new = self.venv.finished[self._dual_seen :]
+        self._dual_seen = len(self.venv.finished)
+        if not new or self.num_timesteps <= self.model.learning_starts:  # type: ignore[attr-defined]
+            return
+        lagrangian.update(float(np.mean([e["cost"] for e in new])))
+        self.model.lagrangian_lambda = lagrangian.value  # type: ignore[attr-defined]
+        self.lambda_history.append(lagrangian.value)
 
     def _reshape_rollout(self, old: float, new: float) -> None:
         """Re-shape the collected rewards with the new λ and recompute GAE before the update.
