@@ -145,17 +145,8 @@ def published_table(df: pd.DataFrame, block: Any) -> Table:
         ours = _ours(df, row.algo, row.mode)
         rewards = [float(metric(r, "reward")) for _, r in ours.iterrows()]
         costs = [float(metric(r, "violations")) for _, r in ours.iterrows()]
-        steps = (
-            sorted(
-                {
-                    int(s)
-                    for s in pd.to_numeric(ours.get("total_timesteps"), errors="coerce")
-                    if math.isfinite(s)
-                }
-            )
-            if len(ours)
-            else []
-        )
+        budgets: Any = pd.to_numeric(ours["total_timesteps"], errors="coerce") if len(ours) else []
+        steps = sorted({int(s) for s in budgets if math.isfinite(s)})
         table.rows.append(
             [
                 row.name,
