@@ -22,6 +22,7 @@ nav:
       - The Nuclear Plant and its model: nuclear.md
       - Your own environment: own_env.md
       - Verification: verify.md
+      - Continuous control (HalfCheetah): continuous.md
       - Shields and the product chain: shields.md
       - Sweeps and the report: report.md
   - Reference:

@@ -26,11 +26,11 @@ grid:
   - name: sac
     set:
       algo: sac
-      total_timesteps: 30000
+      total_timesteps: 20000
       n_envs: 1
-      batch_size: 256
-      net_arch: [256, 256]
-      algo_kwargs: {learning_starts: 5000}
+      batch_size: 128
+      net_arch: [64, 64]        # 256×256 critics cost ~4× the CPU per gradient step
+      algo_kwargs: {learning_starts: 2000}
     product:
       mode: [none, penalty, lagrangian]
   - name: ppo
