@@ -4,7 +4,8 @@
 policy iteration with exact sparse policy evaluation; ties go to the action listed first);
 :func:`safe_actions` is the largest set of actions that keep the product, with probability
 1, out of the violated states (a greatest fixpoint); :func:`reach_probability` is the least
-or largest probability of reaching a set of states under a set of allowed actions.
+or largest probability of reaching a set of states under a set of allowed actions (the
+least through the states that can avoid the set for ever: see :func:`reach_values`).
 :mod:`ltlsafe.verify.optimal` checks the resulting policies exactly and reports them.
 """
 
@@ -180,16 +181,53 @@ def reach_values(
 ) -> np.ndarray:
     """``(n,)`` least or largest probability of reaching ``target`` from each state.
 
-    Value iteration from below (``target`` 1, every other state 0), which converges to the
-    least fixpoint: the reachability value. A state with no allowed action counts 0.
+    The largest: value iteration from below (``target`` 1, every other state 0), which
+    converges to the least fixpoint, the reachability value. The least is computed as
+    ``1 −`` the largest probability of reaching, before ``target``, the states from which
+    ``target`` can be avoided for ever (:func:`_avoidable`): iterating the minimum from
+    below instead stops far short of the value when the only way to avoid ``target`` for a
+    while is to wait where it is reached very slowly (on BridgeCrossing, waiting far from
+    the lava accrues ~1e-16 per step, so the iteration stopped at 1e-15 where the least
+    probability of ever entering the lava is 8.7e-4). Every run that never reaches those
+    states stays in a region with no end component that avoids ``target``, so it reaches
+    ``target`` with probability 1: the two values agree. A state with no allowed action
+    counts 0.
     """
+    if maximise:
+        return _reach_from_below(mdp, target, ~target, allowed)
+    avoid = _avoidable(mdp, target, allowed)
+    escape = _reach_from_below(mdp, avoid, ~target & ~avoid, allowed)
+    least: np.ndarray = np.where(target, 1.0, np.clip(1.0 - escape, 0.0, 1.0))
+    return least
+
+
+def _avoidable(mdp: ExplicitMDP, target: np.ndarray, allowed: np.ndarray) -> np.ndarray:
+    """``(n,)`` the states from which some policy (using ``allowed``) never reaches ``target``.
+
+    A greatest fixpoint: keep the states with an allowed action whose every outcome stays in
+    the set (a state with no allowed action counts as one that stops there: it stays).
+    """
+    ok = ~np.asarray(target, dtype=bool)
+    possible = mdp.prob > 0
+    stuck = ~allowed.any(axis=1)
+    while True:
+        stays = (~possible | ok[mdp.nxt]).all(axis=2) & allowed
+        keep = ok & (stays.any(axis=1) | stuck)
+        if np.array_equal(keep, ok):
+            return ok
+        ok = keep
+
+
+def _reach_from_below(
+    mdp: ExplicitMDP, goal: np.ndarray, free: np.ndarray, allowed: np.ndarray
+) -> np.ndarray:
+    """Largest probability of reaching ``goal`` through ``free`` states (others count 0)."""
     matrix = mdp.matrix()
-    x = target.astype(np.float64)
+    x = goal.astype(np.float64)
     for _ in range(_MAX_REACH_SWEEPS):
         q = (matrix @ x).reshape(mdp.n_states, mdp.n_actions)
-        q = np.where(allowed, q, -np.inf if maximise else np.inf)
-        new = np.where(target, 1.0, q.max(axis=1) if maximise else q.min(axis=1))
-        new = np.where(np.isfinite(new), new, 0.0)
+        best = np.where(allowed, q, -np.inf).max(axis=1)
+        new = np.where(goal, 1.0, np.where(free & np.isfinite(best), best, 0.0))
         if np.max(np.abs(new - x), initial=0.0) < 1e-13:
             x = new
             break

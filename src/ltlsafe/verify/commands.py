@@ -243,8 +243,10 @@ def register_optimal(subparsers: Any) -> argparse.ArgumentParser:
             "Solve the environment's exact transition model by value/policy iteration: the "
             "policy maximising the discounted return at the config's gamma without the "
             "constraint, and the best policy that never violates the spec (on the product "
-            "with the spec's automaton); print each one's undiscounted expected steps, "
-            "reward-structure totals and P(violation), checked exactly on its induced DTMC."
+            "with the spec's automaton; where none exists, the best among those of least "
+            "P(violation)); print each one's undiscounted expected steps, reward-structure "
+            "totals and P(violation), checked exactly on its induced DTMC, and the least "
+            "P(violation) of any policy."
         ),
     )
     parser.add_argument(

@@ -12,7 +12,14 @@ expected **discounted** environment return at the config's ``gamma``:
   where a violation has happened (the largest such set, a greatest fixpoint). It earns no
   penalty (it never violates), so its return is the environment's. When the initial
   states are outside that set no policy avoids violations with certainty, and the row is
-  ``None``.
+  ``None``; the **least-risk** row takes its place: the optimal policy among those with
+  the least probability of a violation (actions within ``RISK_TIE`` of the least risk).
+
+``least_p_violation`` is that least probability over every policy, whatever its reward
+(0 when a safe policy exists). On a slippery grid where waiting anywhere eventually slips
+into the hazard it is the least risk of a policy that reaches the goal
+(:func:`ltlsafe.mdp.solve.reach_values` explains why it is not computed by iterating the
+minimum from below).
 
 **Which optimum.** The model is the time-unbounded chain (its state has no step counter)
 and the solution is a stationary deterministic policy: optimal for the infinite-horizon
@@ -49,7 +56,7 @@ import scipy.sparse as sp
 
 from ltlsafe.errors import ConfigError
 from ltlsafe.mdp.product import ProductMDP, build_product
-from ltlsafe.mdp.solve import TIE_TOL, reach_probability, safe_actions, solve
+from ltlsafe.mdp.solve import TIE_TOL, reach_probability, reach_values, safe_actions, solve
 from ltlsafe.verify.check import check
 from ltlsafe.verify.model.dtmc import DTMC
 from ltlsafe.verify.summary import table
@@ -62,6 +69,9 @@ __all__ = [
     "load_config",
     "optimal_references",
 ]
+
+#: Risks within this of the least count as the least (the least-risk row's actions).
+RISK_TIE = 1e-12
 
 
 def policy_chain(product: ProductMDP, policy: np.ndarray) -> DTMC:
@@ -159,6 +169,9 @@ class OptimalReport:
         cap_bound: largest change of a discounted return the step limit could make.
         unconstrained, safe: the rows (``safe`` is ``None`` when no policy avoids
             violations with probability 1).
+        least_risk: when ``safe`` is ``None``, the optimal policy among those of least
+            P(violation); else ``None`` (it would be the safe row).
+        least_p_violation: the least P(violation) of any policy from the start.
         penalised: the optimum of what mode ``penalty`` maximises — the environment reward
             minus ``penalty_coef`` per counted violation (a policy of the product, which
             sees the monitor state): whether the penalty alone makes the optimum safe.
@@ -177,6 +190,8 @@ class OptimalReport:
     cap_bound: float
     unconstrained: PolicyRow
     safe: PolicyRow | None
+    least_risk: PolicyRow | None
+    least_p_violation: float
     penalised: PolicyRow
     penalty_coef: float
     p_violation_range: tuple[float, float]
@@ -243,6 +258,14 @@ def compute_optimal(config: Any, *, backend: str = "builtin") -> OptimalReport:
     safe = solve(mdp, gamma, allowed=allowed) if allowed[starts].any(1).all() else None
     coef = float(config.resolved_penalty_coef)
     penalised = solve(mdp, gamma, reward=mdp.reward - coef * mdp.cost)
+    everything = np.ones((mdp.n_states, mdp.n_actions), dtype=bool)
+    risk_values = reach_values(mdp, product.violated, everything, maximise=False)
+    least = float(mdp.initial @ risk_values)
+    least_risk = None
+    if safe is None:  # no certainty: the best policy among the least risky
+        risk = (mdp.matrix() @ risk_values).reshape(mdp.n_states, mdp.n_actions)
+        lowest = risk <= risk.min(axis=1, keepdims=True) + RISK_TIE
+        least_risk = solve(mdp, gamma, allowed=lowest)
     timings["solve"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     horizon = profile.horizon(config.core_options)
@@ -256,6 +279,7 @@ def compute_optimal(config: Any, *, backend: str = "builtin") -> OptimalReport:
         row(penalised.policy, penalised.values),
     )
     safe_row = None if safe is None else row(safe.policy, safe.values)
+    risk_row = None if least_risk is None else row(least_risk.policy, least_risk.values)
     timings["check"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     tied = (free.q >= free.values[:, None] - TIE_TOL)[model_ids]
@@ -270,6 +294,8 @@ def compute_optimal(config: Any, *, backend: str = "builtin") -> OptimalReport:
         cap_bound=gamma**horizon * float(np.max(np.abs(free.values), initial=0.0)),
         unconstrained=rows[0],
         safe=safe_row,
+        least_risk=risk_row,
+        least_p_violation=least,
         penalised=rows[1],
         penalty_coef=coef,
         p_violation_range=(bounds[0], bounds[1]),
@@ -343,11 +369,10 @@ def format_report(report: OptimalReport) -> str:
     ]
     rows = [head]
     none: list[str] = []
-    named = (
-        ("unconstrained", report.unconstrained),
-        ("safe", report.safe),
-        (f"penalty {report.penalty_coef:g}", report.penalised),
-    )
+    named = [("unconstrained", report.unconstrained), ("safe", report.safe)]
+    if report.least_risk is not None:  # only when no safe policy exists
+        named.append(("least risk", report.least_risk))
+    named.append((f"penalty {report.penalty_coef:g}", report.penalised))
     for name, row in named:
         if row is None:
             none.append(f"{name}: no policy avoids a violation with probability 1 from the start")
@@ -357,6 +382,7 @@ def format_report(report: OptimalReport) -> str:
         rows.append([name, *(_fmt(c) for c in cells)])
     lines += table(rows, right=range(1, len(head)))
     lines += none
+    lines.append(f"least P(violation) of any policy: {report.least_p_violation:.6g}")
     lo, hi = report.p_violation_range
     lines.append(f"P(violation) over every reward-optimal policy (ties): {lo:.6g} .. {hi:.6g}")
     if report.safe is not None and 0 < report.unconstrained.steps < math.inf:
