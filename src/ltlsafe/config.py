@@ -176,6 +176,9 @@ class TrainConfig:
     shield_delta: float = 0.0
     """``shield_kind: model``: the per-state risk bound δ in [0, 1]; 0 = the almost-sure safe region."""
 
+    shield_horizon: str = "episode"
+    """``shield_kind: model``: the risk counted within ``episode`` (the model's step limit, when it carries one) or over an ``unbounded`` continuation (the step counter dropped, so waiting for the time limit does not count as safe)."""
+
     # --- construction -------------------------------------------------------------------
 
     @classmethod
@@ -278,7 +281,7 @@ class TrainConfig:
             raise ConfigError(
                 f"mode: unknown constraint mode {self.mode!r}{hint}; allowed: {', '.join(MODES)}"
             )
-        check_shield_kind(self.shield_kind, self.shield_delta)
+        check_shield_kind(self.shield_kind, self.shield_delta, self.shield_horizon)
         if self.shield_tiebreak not in ("policy", "fixed"):
             raise ConfigError(
                 f"shield_tiebreak: unknown value {self.shield_tiebreak!r}; allowed: policy, fixed"

@@ -301,7 +301,8 @@ def test_one_step_shield_run_on_a_deterministic_lake_is_verified_violation_free(
 def test_a_simulating_shield_on_a_stochastic_lake_is_refused() -> None:
     with pytest.raises(InducedError, match="shield_simulate"):
         _shield_of({"shield_simulate": True}, _model(), compile_ltl(SPEC))
-    assert _shield_of({"shield_simulate": True}, _model(is_slippery=False), None) == "one_step"
+    shield, keys = _shield_of({"shield_simulate": True}, _model(is_slippery=False), None)
+    assert shield == "one_step" and keys is None
 
 
 TRAIN = {

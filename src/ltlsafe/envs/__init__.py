@@ -1,7 +1,10 @@
 """The two case-study environments, registered with Gymnasium on import.
 
 ``import ltlsafe.envs`` registers ``ltlsafe/ServingRobots-v0`` and ``ltlsafe/NuclearPlant-v0``
-(each with a ``vector_entry_point``, so ``gymnasium.make_vec`` uses the batched core).
+(each with a ``vector_entry_point``, so ``gymnasium.make_vec`` uses the batched core), and
+the worked example ``ltlsafe/BridgeCrossing-v0`` (after MASA-Safe-RL's BridgeCrossing,
+:mod:`ltlsafe.envs.examples.bridge_crossing`; a plain Gymnasium environment with a
+transition matrix, read through the generic profile).
 The batched cores are importable from here: ``from ltlsafe.envs import ServingRobotsCore``.
 Each environment's :class:`~ltlsafe.envs.profile.EnvProfile` (what the generic layers read)
 is registered here too: ``get_profile("serving")``; any other Gymnasium environment gets a
@@ -27,6 +30,8 @@ from ltlsafe.envs.serving.profile import SERVING
 
 SERVING_ID = SERVING.gym_id
 NUCLEAR_ID = NUCLEAR.gym_id
+#: The BridgeCrossing example (string entry point: registering imports nothing).
+BRIDGE_ID = "ltlsafe/BridgeCrossing-v0"
 
 
 def _register() -> None:
@@ -42,6 +47,12 @@ def _register() -> None:
             id=NUCLEAR_ID,
             entry_point="ltlsafe.envs.nuclear.env:NuclearPlantEnv",
             vector_entry_point="ltlsafe.envs.nuclear.vector:NuclearPlantVectorEnv",
+        )
+    if BRIDGE_ID not in registered:
+        gymnasium.register(
+            id=BRIDGE_ID,
+            entry_point="ltlsafe.envs.examples.bridge_crossing:BridgeCrossingEnv",
+            max_episode_steps=400,  # MASA's BridgeCrossing config
         )
 
 
@@ -67,6 +78,7 @@ def __getattr__(name: str) -> Any:
 
 
 __all__ = [
+    "BRIDGE_ID",
     "NUCLEAR_ID",
     "SERVING_ID",
     "EnvProfile",

@@ -17,13 +17,14 @@ from typing import Any
 
 from ltlsafe.errors import ConfigError
 from ltlsafe.safety.constraint import CostMonitor, MonitorLike
-from ltlsafe.safety.model_shield import ModelShield, ShieldTable, build_table
+from ltlsafe.safety.model_shield import ModelShield, ShieldTable, build_table, shield_model
 
 _CACHE: dict[str, tuple[ShieldTable, Any]] = {}
 
 
 def shield_table(config: Any, monitor: MonitorLike) -> tuple[ShieldTable, Any]:
-    """The (cached) :class:`ShieldTable` of a config (``TrainConfig``) and the model it is of.
+    """The (cached) :class:`ShieldTable` of a config (``TrainConfig``) and the model it is of
+    (the time-unbounded model with ``shield_horizon: unbounded``).
 
     Raises:
         ConfigError: the environment has no exact model.
@@ -36,12 +37,18 @@ def shield_table(config: Any, monitor: MonitorLike) -> tuple[ShieldTable, Any]:
             "has none — use shield_kind: one_step"
         )
     key = json.dumps(
-        [config.env, options, config.resolved_spec, float(config.shield_delta)],
+        [
+            config.env,
+            options,
+            config.resolved_spec,
+            float(config.shield_delta),
+            config.shield_horizon,
+        ],
         sort_keys=True,
         default=str,
     )
     if key not in _CACHE:
-        model = profile.make_model(options)
+        model = shield_model(profile.make_model(options), config.shield_horizon)
         _CACHE[key] = (build_table(model, monitor, float(config.shield_delta)), model)
     return _CACHE[key]
 

@@ -39,6 +39,8 @@ from ltlsafe.safety.constraint import CostMonitor, MonitorLike
 
 #: Shield kinds (config ``shield_kind``), the default first.
 SHIELD_KINDS = ("one_step", "model")
+#: What the model shield's risk counts (config ``shield_horizon``), the default first.
+SHIELD_HORIZONS = ("episode", "unbounded")
 #: Risks within this of the least count as the least (the fallback's "least risky actions").
 RISK_TIE = 1e-12
 
@@ -178,11 +180,26 @@ def build_table(model: Any, monitor: MonitorLike, delta: float) -> ShieldTable:
     return _BUILDERS[-1](model, monitor, delta)
 
 
-def check_shield_kind(kind: str, delta: float) -> None:
-    """Raise :class:`ConfigError` for an unknown ``shield_kind`` or a ``shield_delta`` off [0, 1]."""
+def check_shield_kind(kind: str, delta: float, horizon: str = "episode") -> None:
+    """Raise :class:`ConfigError` for an unknown ``shield_kind`` or ``shield_horizon``, or a
+    ``shield_delta`` off [0, 1]."""
     if kind not in SHIELD_KINDS:
         raise ConfigError(
             f"shield_kind: unknown value {kind!r}; allowed: {', '.join(SHIELD_KINDS)}"
         )
     if not 0.0 <= float(delta) <= 1.0:
         raise ConfigError(f"shield_delta: must lie in [0, 1], got {delta!r}")
+    if horizon not in SHIELD_HORIZONS:
+        raise ConfigError(
+            f"shield_horizon: unknown value {horizon!r}; allowed: {', '.join(SHIELD_HORIZONS)}"
+        )
+
+
+def shield_model(model: Any, horizon: str) -> Any:
+    """The model whose risks the shield uses: ``model`` itself for ``episode``; for
+    ``unbounded`` its time-unbounded version (``model.untimed()``, when it carries a step
+    counter; a model without one is already unbounded)."""
+    untimed = getattr(model, "untimed", None)
+    if horizon == "unbounded" and callable(untimed):
+        return untimed()
+    return model

@@ -100,8 +100,10 @@ class _ProductExplorer:
         shield: str | ShieldTable | None,
         tiebreak: TieBreak | None,
         reward_of: Mapping[str, str],
+        shield_keys: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> None:
         self.model, self.monitor, self.policy = model, monitor, policy
+        self.shield_keys = shield_keys or model.encode
         self.joint = np.asarray(model.actions, dtype=np.int64)
         self.mult, self.lookup = joint_action_index(model.actions)
         self.nvec = self.joint.max(axis=0) + 1
@@ -154,7 +156,7 @@ class _ProductExplorer:
         cost_monitor = CostMonitor(self.monitor, len(s_idx))
         cost_monitor.state = np.asarray(q[s_idx], dtype=np.int32)
         if isinstance(self.shield, ShieldTable):
-            keys = np.asarray(self.model.encode(states[s_idx]), dtype=np.int64)
+            keys = np.asarray(self.shield_keys(states[s_idx]), dtype=np.int64)
             source = ModelShield(self.shield, cost_monitor, lambda: keys)
             source.violated = flag[s_idx].copy()
             shield = Shield(self.nvec, None, cost_monitor, source=source)
@@ -224,6 +226,7 @@ def build_product_chain(
     tiebreak: TieBreak | None = None,
     rewards: Mapping[str, str] | None = None,
     safety_labels: Sequence[str] = (),
+    shield_keys: Callable[[np.ndarray], np.ndarray] | None = None,
     max_states: int = 5_000_000,
     chunk: int = 4096,
 ) -> InducedDTMC:
@@ -240,6 +243,9 @@ def build_product_chain(
         rewards: reward structure name → an extra of the model's outcomes, or
             ``label:<name>`` (the profile's ``rewards``).
         safety_labels: labels that exist in the chain even when no state carries them.
+        shield_keys: running model states ``(B, D)`` → the model shield table's model keys;
+            default ``model.encode`` (a table of another model, the time-unbounded one of
+            ``shield_horizon: unbounded``, passes its own encoding).
         max_states: stop with an error beyond this many product states.
         chunk: product states per policy call.
 
@@ -256,6 +262,7 @@ def build_product_chain(
         shield=shield,
         tiebreak=tiebreak,
         reward_of=reward_of,
+        shield_keys=shield_keys,
     )
     init_probs, init_states = model.initial_batch()
     init_states = np.asarray(init_states, dtype=np.int64)

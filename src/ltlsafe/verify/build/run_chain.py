@@ -83,8 +83,9 @@ def run_chain(
 
     monitor = compile_spec(spec)
     shield: Any = None
+    shield_keys = None
     if config.get("mode") == "shield":
-        shield = _shield_of(config, model, monitor)
+        shield, shield_keys = _shield_of(config, model, monitor)
     tiebreak = None
     if (
         shield is not None
@@ -105,25 +106,37 @@ def run_chain(
         tiebreak=tiebreak,
         rewards=profile.rewards,
         safety_labels=profile.safety_labels,
+        shield_keys=shield_keys,
     )
     result.info["deterministic"] = bool(deterministic)
     return result
 
 
-def _shield_of(config: Mapping[str, Any], model: Any, monitor: Any) -> Any:
-    """The shield the run ran with: ``"one_step"`` or the model shield's table."""
+def _shield_of(config: Mapping[str, Any], model: Any, monitor: Any) -> tuple[Any, Any]:
+    """The shield the run ran with — ``"one_step"`` or the model shield's table — and, for a
+    table of the time-unbounded model (``shield_horizon: unbounded``), the chain state →
+    table key function (``None``: the chain model's own ``encode``)."""
     kind = config.get("shield_kind", "one_step")
     if kind == "model":
         from ltlsafe.mdp.shield_table import build_shield_table
+        from ltlsafe.safety.model_shield import shield_model
 
-        return build_shield_table(model, monitor, float(config.get("shield_delta", 0.0)))
+        of = shield_model(model, str(config.get("shield_horizon", "episode")))
+        table = build_shield_table(of, monitor, float(config.get("shield_delta", 0.0)))
+        if of is model:
+            return table, None
+
+        def keys(states: np.ndarray) -> np.ndarray:  # running (state, steps, end) rows
+            return np.asarray(of.encode_core_states(np.asarray(states)[:, :2]))
+
+        return table, keys
     if config.get("shield_simulate") and _stochastic(model):
         raise InducedError(
             "--induced: this shield run predicted labels by simulating one sampled step "
             "(shield_simulate) on a stochastic environment, which no exact chain describes; "
             "verify it from trajectories (or train with shield_kind: model)"
         )
-    return "one_step"
+    return "one_step", None
 
 
 def _stochastic(model: Any) -> bool:
