@@ -3,8 +3,8 @@
 Runs in a separate virtualenv with MASA-Safe-RL 0.3.11 (it needs Python >= 3.13 and JAX), not
 in ltlsafe's::
 
-    python3.13 -m venv /work/masa-venv && /work/masa-venv/bin/pip install masa-safe-rl==0.3.11
-    nice /work/masa-venv/bin/python benchmarks/masa_bridge_peer.py --steps 100000 --episodes 1000
+    python3.13 -m venv masa-venv && masa-venv/bin/pip install masa-safe-rl==0.3.11
+    nice masa-venv/bin/python benchmarks/masa_bridge_peer.py --steps 100000 --episodes 1000
 
 It trains as ``masa run --env-id BridgeCrossing --algo ProbShieldPPO --algo-cfgs BridgeCrossing
 --total-timesteps 100000 --seed 0`` does (MASA's shipped configs: PCTL constraint with
