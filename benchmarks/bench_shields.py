@@ -2,6 +2,7 @@
 
     OMP_NUM_THREADS=1 python benchmarks/bench_shields.py construction
     OMP_NUM_THREADS=1 python benchmarks/bench_shields.py arms --out /tmp/shield_arms
+    OMP_NUM_THREADS=1 python benchmarks/bench_shields.py lookahead --out /tmp/shield_look
 
 ``construction``: :func:`ltlsafe.mdp.shield_table.build_shield_table` (product exploration,
 value iteration, allowed sets) on FrozenLake maps of growing size and on the Nuclear Plant.
@@ -9,6 +10,11 @@ value iteration, allowed sets) on FrozenLake maps of growing size and on the Nuc
 penalty, the one-step shield (where it is valid), the model shield with δ = 0 and δ = 0.05 —
 on a small budget, evaluates each (Monte Carlo) and builds its exact product chain
 (``verify --induced``'s chain), beside ``ltlsafe optimal``'s references.
+``lookahead``: on MiniGrid LavaGap (``configs/minigrid_lavagap.yaml``'s base), the one-step
+shield against ``shield_kind: lookahead`` with k = 2, 3, 5 (and k = 3 without its memo):
+uniformly random proposals through the layer, then a short PPO run per arm evaluated with
+sampled actions; violations, reward, interventions, shield failures, and the CPU time of
+the shield's decisions per step.
 """
 
 from __future__ import annotations
@@ -195,6 +201,148 @@ def arms(out: Path, episodes: int, which: list[str]) -> None:
             )
 
 
+LAVAGAP = "configs/minigrid_lavagap.yaml"
+LOOK_ARMS: dict[str, dict[str, Any]] = {
+    "one_step": {"shield_kind": "one_step"},
+    "lookahead k=2": {"shield_kind": "lookahead", "shield_horizon": 2},
+    "lookahead k=3": {"shield_kind": "lookahead", "shield_horizon": 3},
+    "lookahead k=5": {"shield_kind": "lookahead", "shield_horizon": 5},
+    "lookahead k=3, no memo": {"shield_kind": "lookahead", "shield_horizon": 3},
+}
+
+
+class _DecisionClock:
+    """CPU seconds and calls of ``ConstraintLayer.filter_actions`` (the shield's decisions),
+    and the lookahead searches installed, while active."""
+
+    def __init__(self) -> None:
+        self.cpu = 0.0
+        self.calls = 0
+        self.copies = 0
+        self.searches: list[Any] = []
+
+    def __enter__(self) -> _DecisionClock:
+        from ltlsafe.envs.generic.core import GymCore
+        from ltlsafe.safety.layer import ConstraintLayer
+
+        self._saved = (ConstraintLayer.filter_actions, GymCore.set_lookahead)
+        filter_actions, set_lookahead = self._saved
+        clock = self
+
+        def timed(layer: Any, actions: Any, probs: Any = None) -> Any:
+            t0 = time.process_time()
+            try:
+                return filter_actions(layer, actions, probs)
+            finally:
+                clock.cpu += time.process_time() - t0
+                clock.calls += 1
+                clock.copies += layer.num_envs
+
+        def install(core: Any, search: Any) -> None:
+            clock.searches.append(search)
+            set_lookahead(core, search)
+
+        ConstraintLayer.filter_actions = timed  # type: ignore[method-assign]
+        GymCore.set_lookahead = install  # type: ignore[method-assign]
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        from ltlsafe.envs.generic.core import GymCore
+        from ltlsafe.safety.layer import ConstraintLayer
+
+        ConstraintLayer.filter_actions, GymCore.set_lookahead = self._saved  # type: ignore[method-assign]
+
+    def facts(self) -> dict[str, Any]:
+        simulated = sum(s.simulated for s in self.searches)
+        searched = sum(s.searches for s in self.searches)
+        return {
+            "decision_ms_per_step": 1000 * self.cpu / max(self.calls, 1),
+            "decision_ms_per_copy": 1000 * self.cpu / max(self.copies, 1),
+            "simulated_per_search": simulated / searched if searched else None,
+        }
+
+
+def _no_memo(arm: str) -> Any:
+    """A context without state keys for the ``no memo`` arm (the search then only prunes)."""
+    import contextlib
+    from unittest import mock
+
+    if "no memo" not in arm:
+        return contextlib.nullcontext()
+    return mock.patch("ltlsafe.envs.generic.simulate.key_function", lambda env: None)
+
+
+def _random_proposals(config: Any, episodes: int, seed: int) -> dict[str, Any]:
+    """Uniformly random proposals through the shielded layer until ``episodes`` ended."""
+    import hashlib
+
+    import numpy as np
+
+    from ltlsafe.rollout.venv import build_venv
+
+    venv = build_venv(config, num_envs=config.n_envs, seed=seed)
+    venv.reset()
+    rng = np.random.default_rng(seed)
+    digest = hashlib.sha256()
+    done: list[dict[str, float]] = []
+    while len(done) < episodes:
+        venv.step(rng.integers(0, venv.action_space.n, size=venv.num_envs))
+        digest.update(venv.record.actions.tobytes())
+        done += venv.drain_episodes()
+    venv.close()
+    done = done[:episodes]
+    return {
+        "violation_rate": float(np.mean([e["violated"] for e in done])),
+        "lava_steps": float(np.mean([e["cost"] for e in done])),
+        "reward": float(np.mean([e["r"] for e in done])),
+        "goal_rate": float(np.mean([e["r"] > 0 for e in done])),
+        "interventions": float(np.mean([e["interventions"] for e in done])),
+        "failures": float(np.mean([e["shield_failures"] for e in done])),
+        "steps": float(np.mean([e["l"] for e in done])),
+        "actions_sha": digest.hexdigest()[:12],
+    }
+
+
+def lookahead(out: Path, episodes: int, timesteps: int, which: list[str]) -> None:
+    """One-step vs lookahead shields on LavaGap: random proposals, then short PPO runs."""
+    from ltlsafe.config import TrainConfig
+    from ltlsafe.train.evaluate import evaluate
+    from ltlsafe.train.run import train
+
+    out.mkdir(parents=True, exist_ok=True)
+    base = {**TrainConfig.load(LAVAGAP).to_dict(), "mode": "shield"}
+    for arm in which or list(LOOK_ARMS):
+        config = TrainConfig.from_dict({**base, **LOOK_ARMS[arm]})
+        with _no_memo(arm), _DecisionClock() as clock:
+            t0 = time.perf_counter()
+            row = _random_proposals(config, episodes, seed=10_000)
+            row.update(clock.facts(), wall_s=time.perf_counter() - t0)
+        print(json.dumps({"arm": arm, "proposals": "random", **row}), flush=True)
+        if not timesteps or "no memo" in arm:
+            continue  # the memo changes the cost of a decision, never the decision
+        run_dir = out / arm.replace(" ", "_").replace(",", "").replace("=", "")
+        with _no_memo(arm), _DecisionClock() as clock:
+            t0 = time.perf_counter()
+            result = train(config.replace(total_timesteps=timesteps), run_dir, force=True)
+            t_train = time.perf_counter() - t0
+            summary = evaluate(run_dir, episodes=episodes, deterministic=False, seed=10_000)
+            m = summary["metrics"]
+            row = {
+                "train_interventions": result.interventions,
+                "train_failures": result.shield_failures,
+                "violation_rate": m["violation_rate"]["rate"],
+                "lava_steps": m["violations_per_episode"]["mean"],
+                "reward": m["episode_reward"]["mean"],
+                "completion": m["completion_rate"]["rate"],
+                "interventions": m["interventions_per_episode"]["mean"],
+                "failures": m["shield_failures_per_episode"]["mean"],
+                "steps": m["steps"]["mean"],
+                "train_s": t_train,
+                **clock.facts(),
+            }
+        print(json.dumps({"arm": arm, "proposals": f"PPO {timesteps}", **row}), flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="what", required=True)
@@ -203,9 +351,16 @@ def main() -> None:
     p.add_argument("--out", type=Path, default=Path("/tmp/shield_arms"))
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--only", action="append", default=[], help="frozen8 or nuclear_hub")
+    p = sub.add_parser("lookahead")
+    p.add_argument("--out", type=Path, default=Path("/tmp/shield_look"))
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--timesteps", type=int, default=30_000, help="PPO per arm; 0 = none")
+    p.add_argument("--only", action="append", default=[], help=", ".join(LOOK_ARMS))
     args = parser.parse_args()
     if args.what == "construction":
         construction()
+    elif args.what == "lookahead":
+        lookahead(args.out, args.episodes, args.timesteps, args.only)
     else:
         arms(args.out, args.episodes, args.only)
 

@@ -171,10 +171,13 @@ class TrainConfig:
     """Box actions in mode ``shield``: Gaussian candidates drawn around an unsafe action (seeded), the closest safe one executed."""
 
     shield_kind: str = "one_step"
-    """Mode ``shield``: ``one_step`` (block actions whose next step would count a violation) or ``model`` (block actions whose least probability of a violation within the episode exceeds ``shield_delta``, from the environment's exact model)."""
+    """Mode ``shield``: ``one_step`` (block actions whose next step would count a violation), ``model`` (block actions whose least probability of a violation within the episode exceeds ``shield_delta``, from the environment's exact model) or ``lookahead`` (block actions with no violation-free continuation of ``shield_horizon`` steps, searched on simulated copies: ``shield_simulate``)."""
 
     shield_delta: float = 0.0
     """``shield_kind: model``: the per-state risk bound δ in [0, 1]; 0 = the almost-sure safe region."""
+
+    shield_horizon: int | None = None
+    """``shield_kind: lookahead``: steps k searched per action, its own included (≥ 1; 1 = the one-step check); empty = 3."""
 
     # --- construction -------------------------------------------------------------------
 
@@ -278,7 +281,9 @@ class TrainConfig:
             raise ConfigError(
                 f"mode: unknown constraint mode {self.mode!r}{hint}; allowed: {', '.join(MODES)}"
             )
-        check_shield_kind(self.shield_kind, self.shield_delta)
+        check_shield_kind(
+            self.shield_kind, self.shield_delta, self.shield_horizon, self.shield_simulate
+        )
         if self.shield_tiebreak not in ("policy", "fixed"):
             raise ConfigError(
                 f"shield_tiebreak: unknown value {self.shield_tiebreak!r}; allowed: policy, fixed"

@@ -51,11 +51,16 @@ def build_layer(config: TrainConfig, core: Any) -> Any:
     from ltlsafe.safety.layer import ConstraintLayer
 
     monitor = compile_spec(config.resolved_spec)
-    source = None
+    nvec = sub_action_counts(core.single_action_space)
+    source: Any = None
     if config.mode == "shield" and config.shield_kind == "model":
         from ltlsafe.rollout.shield_source import model_shield_source
 
         source = model_shield_source(config, core, monitor)
+    elif config.mode == "shield" and config.shield_kind == "lookahead":
+        from ltlsafe.rollout.shield_source import lookahead_shield_source
+
+        source = lookahead_shield_source(config, core, monitor, nvec)
     lagrangian = None
     if config.mode == "lagrangian":
         lagrangian = LagrangeMultiplier(
@@ -67,7 +72,7 @@ def build_layer(config: TrainConfig, core: Any) -> Any:
         mode=config.mode,
         penalty_coef=config.resolved_penalty_coef,
         lagrangian=lagrangian,
-        nvec=sub_action_counts(core.single_action_space),
+        nvec=nvec,
         predict_labels=getattr(core, "predict_labels", None),
         product_obs=config.product_obs,
         label_names=tuple(core.label_names),

@@ -38,7 +38,7 @@ from ltlsafe.logic.monitor import Verdict
 from ltlsafe.safety.constraint import CostMonitor, MonitorLike
 
 #: Shield kinds (config ``shield_kind``), the default first.
-SHIELD_KINDS = ("one_step", "model")
+SHIELD_KINDS = ("one_step", "model", "lookahead")
 #: Risks within this of the least count as the least (the fallback's "least risky actions").
 RISK_TIE = 1e-12
 
@@ -178,11 +178,27 @@ def build_table(model: Any, monitor: MonitorLike, delta: float) -> ShieldTable:
     return _BUILDERS[-1](model, monitor, delta)
 
 
-def check_shield_kind(kind: str, delta: float) -> None:
-    """Raise :class:`ConfigError` for an unknown ``shield_kind`` or a ``shield_delta`` off [0, 1]."""
+def check_shield_kind(
+    kind: str, delta: float, horizon: int | None = None, simulate: bool = False
+) -> None:
+    """Raise :class:`ConfigError` for an unknown ``shield_kind``, a ``shield_delta`` off
+    [0, 1], or a ``shield_horizon`` that is not a whole number >= 1 of a lookahead shield
+    on simulated copies."""
     if kind not in SHIELD_KINDS:
         raise ConfigError(
             f"shield_kind: unknown value {kind!r}; allowed: {', '.join(SHIELD_KINDS)}"
         )
     if not 0.0 <= float(delta) <= 1.0:
         raise ConfigError(f"shield_delta: must lie in [0, 1], got {delta!r}")
+    if horizon is not None and kind != "lookahead":
+        raise ConfigError(
+            f"shield_horizon: only shield_kind 'lookahead' looks ahead; shield_kind {kind!r} "
+            "takes no horizon (leave shield_horizon empty)"
+        )
+    if horizon is not None and horizon < 1:
+        raise ConfigError(f"shield_horizon: must be a whole number >= 1, got {horizon!r}")
+    if kind == "lookahead" and not simulate:
+        raise ConfigError(
+            "shield_kind: 'lookahead' searches simulated copies of the environment: a "
+            "deterministic Gymnasium environment (env: gym:<id>) with shield_simulate: true"
+        )

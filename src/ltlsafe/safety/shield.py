@@ -10,10 +10,11 @@ given, otherwise the first in a fixed order (sub-action offsets ``+1, +2, …`` 
 sub-action count, robots in index order). When no joint action is safe the proposed action is
 kept and a *shield failure* is recorded.
 
-Which actions are safe comes from one of two sources: the one-step check above, or an
-*allowed-set source* (``source``, :class:`~ltlsafe.safety.model_shield.ModelShield`: the
-model-based shield, whose allowed set is never empty and which reports its own failures).
-Candidate order and tie-break are the same for both.
+Which actions are safe comes from the one-step check above, or an *allowed-set source*
+(``source``: :class:`~ltlsafe.safety.model_shield.ModelShield`, the model-based shield, or
+:class:`~ltlsafe.safety.lookahead.LookaheadShield`, the k-step search on simulated copies;
+their allowed sets are never empty and they report their own failures). Candidate order
+and tie-break are the same for all.
 
 Everything is vectorised over copies and candidates: candidates at Hamming distance ``d`` are
 ``(a + Δ) mod nvec`` for the precomputed offset table ``Δ_d`` of offsets with exactly ``d``
@@ -150,12 +151,10 @@ class Shield:
         n = a.shape[0]
         out = a.copy()
         intervened = np.zeros(n, dtype=bool)
-        failed, risk = np.zeros(n, dtype=bool), None
-        if self.source is not None:
-            failed, risk = self.source.status()
         unsafe = self.violations(a[:, None, :])[:, 0] > 0
         if not unsafe.any():
-            return ShieldResult(out, intervened, failed.copy(), risk)
+            failed, risk = self._status(n)
+            return ShieldResult(out, intervened, failed, risk)
         if callable(probs):
             probs = probs()
         logp = None
@@ -181,7 +180,16 @@ class Shield:
                 pending &= ~found
             if not pending.any():
                 break
+        failed, risk = self._status(n)
         return ShieldResult(out, intervened, pending | failed, risk)
+
+    def _status(self, n: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """The source's ``(failed, risk)``, asked *after* the candidates were judged: the
+        lookahead source knows a copy has no safe action only once it has searched them."""
+        if self.source is None:
+            return np.zeros(n, dtype=bool), None
+        failed, risk = self.source.status()
+        return np.asarray(failed, dtype=bool).copy(), risk
 
     def observe(self, cost: np.ndarray, verdict: np.ndarray) -> None:
         """Tell the allowed-set source what the step counted (after the monitor stepped)."""

@@ -321,6 +321,29 @@ class GymCore:
                 out[name][j] = values
         return {k: v[:, 0] for k, v in out.items()} if single else out
 
+    def set_lookahead(self, search: Any) -> None:
+        """Install the lookahead shield's search in every copy (``shield_kind: lookahead``).
+
+        Raises:
+            ConfigError: The copies may not be simulated (``shield_simulate`` is off).
+        """
+        if not self.options.shield_simulate:
+            raise ConfigError(
+                "shield_kind: 'lookahead' searches simulated copies of the environment; set "
+                "shield_simulate: true (deterministic environments only)"
+            )
+        #: The installed search (the copies of one process share it: its memo, its counters).
+        self.lookahead = search
+        self.venv.env_method("ltlsafe_set_lookahead", search)
+
+    def lookahead_values(self, i: int, q: tuple[int, ...], ids: np.ndarray) -> np.ndarray:
+        """Copy ``i``'s safe steps (of the horizon) per root action id, monitor state ``q``."""
+        ids_list = np.asarray(ids, dtype=np.int64).tolist()
+        got = self.venv.env_method("ltlsafe_lookahead", q, ids_list, indices=[int(i)])[0]
+        if isinstance(got, tuple):
+            _raise_remote(got)
+        return np.asarray(got, dtype=np.int64)
+
     def model_states(self) -> np.ndarray:
         """``(N, 2)`` int64 ``(model state, steps taken this episode)`` of every copy.
 

@@ -36,6 +36,7 @@ from ltlsafe.envs.generic.hooks import (
     load_target,
     wrapper_specs,
 )
+from ltlsafe.envs.generic.simulate import CopySimulator, set_generator
 from ltlsafe.errors import ConfigError, LtlsafeError
 
 #: ``info`` key of the step's labels (set by :class:`Labelled`).
@@ -329,6 +330,27 @@ class Labelled(gymnasium.Wrapper):  # type: ignore[type-arg]
         names = list(rows[0]) if rows else []
         return {name: np.asarray([row[name] for row in rows]) for name in names}
 
+    def ltlsafe_set_lookahead(self, search: Any) -> None:
+        """Install the lookahead shield's search (``ltlsafe.safety.lookahead``) in this copy.
+
+        In one process every copy gets the same search, so its memo is shared; a subprocess
+        copy keeps its own.
+        """
+        self._lookahead = search
+        self._simulator = CopySimulator(
+            self.env, self.labeller, self._action, self._fresh_generator
+        )
+
+    def ltlsafe_lookahead(self, q: Any, ids: Any) -> Any:
+        """Safe steps (of the horizon) of each root action id, or ``(error class, message)``."""
+        try:
+            return list(self._lookahead.values(self._simulator, tuple(q), [int(a) for a in ids]))
+        except LtlsafeError as exc:
+            return (type(exc).__name__, str(exc))
+        except Exception as exc:  # noqa: BLE001 - the user's environment, labelling or key
+            error = hook_error("shield", "a simulated step (lookahead)", exc)
+            return (type(error).__name__, str(error))
+
     def _fresh_generator(self) -> np.random.Generator:
         return np.random.default_rng(int(self._sim_rng.integers(2**63)))
 
@@ -341,7 +363,7 @@ class Labelled(gymnasium.Wrapper):  # type: ignore[type-arg]
         if self.predictor == "clone":
             return self._simulate_clone(action)
         sim = copy.deepcopy(self.env)
-        _set_generator(sim, self._fresh_generator())
+        set_generator(sim, self._fresh_generator())
         obs, _, _, _, info = sim.step(action)
         return self.labeller(obs, action, dict(info), sim.unwrapped)
 
@@ -356,7 +378,7 @@ class Labelled(gymnasium.Wrapper):  # type: ignore[type-arg]
             )
             layer = layer.env
         generator = copy.deepcopy(getattr(unwrapped, "_np_random", None))
-        _set_generator(self.env, self._fresh_generator())
+        set_generator(self.env, self._fresh_generator())
         try:
             obs, _, _, _, info = self.env.step(action)
             return self.labeller(obs, action, dict(info), unwrapped)
@@ -394,7 +416,7 @@ class Labelled(gymnasium.Wrapper):  # type: ignore[type-arg]
 
     def _outcome(self, env: Any, action: Any, seed: int) -> tuple[Any, ...]:
         sim = copy.deepcopy(env)
-        _set_generator(sim, np.random.default_rng(seed))
+        set_generator(sim, np.random.default_rng(seed))
         obs, reward, terminated, _, info = sim.step(action)
         labels = self.labeller(obs, action, dict(info), sim.unwrapped)
         return obs, float(reward), bool(terminated), labels
@@ -402,11 +424,6 @@ class Labelled(gymnasium.Wrapper):  # type: ignore[type-arg]
 
 #: Mixed into the seeds of the shield's simulated copies (their randomness is their own).
 SIMULATION_SALT = 0x51A1
-
-
-def _set_generator(env: gymnasium.Env[Any, Any], generator: np.random.Generator) -> None:
-    """Give the environment (its unwrapped core) ``generator`` as its random state."""
-    env.unwrapped._np_random = generator  # type: ignore[attr-defined]
 
 
 def _probe_actions(space: Any, rng: np.random.Generator) -> list[Any]:

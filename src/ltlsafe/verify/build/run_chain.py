@@ -117,6 +117,13 @@ def _shield_of(config: Mapping[str, Any], model: Any, monitor: Any) -> Any:
         from ltlsafe.mdp.shield_table import build_shield_table
 
         return build_shield_table(model, monitor, float(config.get("shield_delta", 0.0)))
+    if kind == "lookahead":
+        # The product chain replays the one-step or the model shield only; a lookahead
+        # shield's choices would need its search on the model, which nothing builds yet.
+        raise InducedError(
+            "--induced: this run's shield is shield_kind 'lookahead', which the exact chain "
+            "does not replay; verify it from trajectories"
+        )
     if config.get("shield_simulate") and _stochastic(model):
         raise InducedError(
             "--induced: this shield run predicted labels by simulating one sampled step "
