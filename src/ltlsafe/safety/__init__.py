@@ -7,6 +7,8 @@
 * :mod:`~ltlsafe.safety.shield` — ``shield``: unsafe actions replaced by the closest safe one;
 * :mod:`~ltlsafe.safety.model_shield` — the model-based shield's allowed sets (``shield_kind:
   model``), computed from the product MDP by :mod:`ltlsafe.mdp.shield_table`;
+* :mod:`~ltlsafe.safety.lookahead` — the lookahead shield's allowed sets (``shield_kind:
+  lookahead``), a k-step search on simulated copies;
 * :mod:`~ltlsafe.safety.product` — the automaton state appended to the observation;
 * :mod:`~ltlsafe.safety.wrappers` — :class:`LTLConstraint`, all of it as a
   ``gymnasium.Wrapper`` for any single environment and a labelling function.

@@ -127,8 +127,9 @@ class ConstraintLayer:
             outside them is an error here rather than at the first step.
         spec: The spec text, for error messages.
         shield_source: Builds the shield's allowed-set source from the layer's cost monitor
-            (the model-based shield, :mod:`ltlsafe.safety.model_shield`); ``None`` = the
-            one-step shield on ``predict_labels``.
+            (the model-based shield, :mod:`ltlsafe.safety.model_shield`, or the lookahead
+            shield, :mod:`ltlsafe.safety.lookahead`); ``None`` = the one-step shield on
+            ``predict_labels``.
     """
 
     def __init__(
