@@ -38,7 +38,7 @@ from ltlsafe.logic.monitor import Verdict
 from ltlsafe.safety.constraint import CostMonitor, MonitorLike
 
 #: Shield kinds (config ``shield_kind``), the default first.
-SHIELD_KINDS = ("one_step", "model")
+SHIELD_KINDS = ("one_step", "model", "lookahead")
 #: What the model shield's risk counts (config ``shield_horizon``), the default first.
 SHIELD_HORIZONS = ("episode", "unbounded")
 #: Risks within this of the least count as the least (the fallback's "least risky actions").
@@ -180,25 +180,52 @@ def build_table(model: Any, monitor: MonitorLike, delta: float) -> ShieldTable:
     return _BUILDERS[-1](model, monitor, delta)
 
 
-def check_shield_kind(kind: str, delta: float, horizon: str = "episode") -> None:
-    """Raise :class:`ConfigError` for an unknown ``shield_kind`` or ``shield_horizon``, or a
-    ``shield_delta`` off [0, 1]."""
+def check_shield_kind(
+    kind: str, delta: float, horizon: int | str | None = None, simulate: bool = False
+) -> None:
+    """Raise :class:`ConfigError` for an unknown ``shield_kind``, a ``shield_delta`` off
+    [0, 1], or a ``shield_horizon`` the kind does not take: ``episode``/``unbounded`` for
+    the model shield, a whole number >= 1 for a lookahead shield on simulated copies, none
+    for the one-step shield."""
     if kind not in SHIELD_KINDS:
         raise ConfigError(
             f"shield_kind: unknown value {kind!r}; allowed: {', '.join(SHIELD_KINDS)}"
         )
     if not 0.0 <= float(delta) <= 1.0:
         raise ConfigError(f"shield_delta: must lie in [0, 1], got {delta!r}")
-    if horizon not in SHIELD_HORIZONS:
+    if horizon is not None:
+        _check_horizon(kind, horizon)
+    if kind == "lookahead" and not simulate:
         raise ConfigError(
-            f"shield_horizon: unknown value {horizon!r}; allowed: {', '.join(SHIELD_HORIZONS)}"
+            "shield_kind: 'lookahead' searches simulated copies of the environment: a "
+            "deterministic Gymnasium environment (env: gym:<id>) with shield_simulate: true"
         )
 
 
-def shield_model(model: Any, horizon: str) -> Any:
-    """The model whose risks the shield uses: ``model`` itself for ``episode``; for
-    ``unbounded`` its time-unbounded version (``model.untimed()``, when it carries a step
-    counter; a model without one is already unbounded)."""
+def _check_horizon(kind: str, horizon: int | str) -> None:
+    if kind == "model":
+        if horizon not in SHIELD_HORIZONS:
+            raise ConfigError(
+                f"shield_horizon: shield_kind 'model' counts its risk within one of "
+                f"{', '.join(SHIELD_HORIZONS)}, got {horizon!r}"
+            )
+    elif kind == "lookahead":
+        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
+            raise ConfigError(
+                f"shield_horizon: shield_kind 'lookahead' needs a whole number >= 1, got "
+                f"{horizon!r}"
+            )
+    else:
+        raise ConfigError(
+            f"shield_horizon: shield_kind {kind!r} takes no horizon (leave shield_horizon "
+            "empty); 'model' takes episode or unbounded, 'lookahead' a number of steps"
+        )
+
+
+def shield_model(model: Any, horizon: int | str | None) -> Any:
+    """The model whose risks the shield uses: ``model`` itself for ``episode`` (the
+    default, ``None``); for ``unbounded`` its time-unbounded version (``model.untimed()``,
+    when it carries a step counter; a model without one is already unbounded)."""
     untimed = getattr(model, "untimed", None)
     if horizon == "unbounded" and callable(untimed):
         return untimed()

@@ -121,7 +121,7 @@ def _shield_of(config: Mapping[str, Any], model: Any, monitor: Any) -> tuple[Any
         from ltlsafe.mdp.shield_table import build_shield_table
         from ltlsafe.safety.model_shield import shield_model
 
-        of = shield_model(model, str(config.get("shield_horizon", "episode")))
+        of = shield_model(model, config.get("shield_horizon"))
         table = build_shield_table(of, monitor, float(config.get("shield_delta", 0.0)))
         if of is model:
             return table, None
@@ -130,6 +130,13 @@ def _shield_of(config: Mapping[str, Any], model: Any, monitor: Any) -> tuple[Any
             return np.asarray(of.encode_core_states(np.asarray(states)[:, :2]))
 
         return table, keys
+    if kind == "lookahead":
+        # The product chain replays the one-step or the model shield only; a lookahead
+        # shield's choices would need its search on the model, which nothing builds yet.
+        raise InducedError(
+            "--induced: this run's shield is shield_kind 'lookahead', which the exact chain "
+            "does not replay; verify it from trajectories"
+        )
     if config.get("shield_simulate") and _stochastic(model):
         raise InducedError(
             "--induced: this shield run predicted labels by simulating one sampled step "
