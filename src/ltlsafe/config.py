@@ -281,6 +281,8 @@ class TrainConfig:
             raise ConfigError(
                 f"mode: unknown constraint mode {self.mode!r}{hint}; allowed: {', '.join(MODES)}"
             )
+        if isinstance(self.shield_horizon, str) and self.shield_horizon.strip().isdigit():
+            self.shield_horizon = int(self.shield_horizon)  # `--set shield_horizon=4` is text
         check_shield_kind(
             self.shield_kind, self.shield_delta, self.shield_horizon, self.shield_simulate
         )

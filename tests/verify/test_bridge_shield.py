@@ -121,7 +121,8 @@ def test_runtime_unbounded_shield_matches_its_product_chain() -> None:
 
 
 def test_shield_horizon_is_validated() -> None:
-    with pytest.raises(ConfigError, match="shield_horizon: unknown value 'forever'"):
-        TrainConfig.from_dict(
-            {"env": ENV, "labelling": LABELLING, "spec": SPEC, "shield_horizon": "forever"}
-        )
+    base = {"env": ENV, "labelling": LABELLING, "spec": SPEC, "mode": "shield"}
+    with pytest.raises(ConfigError, match="within one of episode, unbounded, got 'forever'"):
+        TrainConfig.from_dict({**base, "shield_kind": "model", "shield_horizon": "forever"})
+    with pytest.raises(ConfigError, match="shield_kind 'one_step' takes no horizon"):
+        TrainConfig.from_dict({**base, "shield_horizon": "unbounded"})
