@@ -1,17 +1,18 @@
 # The Lagrangian with a cost critic where the constraint binds on a small budget: Pendulum-v1
 # swings up fastest through angular velocities above the limit (|θ̇| > 6 of at most 8 rad/s,
-# G !fast, one cost per fast step). SAC without the constraint and SAC-Lag (cost_limit 5 per
+# G !fast, one cost per fast step). SAC without the constraint and SAC-Lag (cost_limit 1 per
 # 200-step episode), 3 seeds, 8,000 steps each (≈ 3 min per run on one core).
 #   ltlsafe sweep configs/pendulum_speed.yaml --out runs/pendulum && ltlsafe report runs/pendulum
 experiment: pendulum_speed
-description: "Pendulum-v1, G !fast (|angular velocity| > 6), cost_limit 5 per 200-step episode: SAC vs SAC-Lag, 3 seeds"
+description: "Pendulum-v1, G !fast (|angular velocity| > 6), cost_limit 1 per 200-step episode: SAC vs SAC-Lag, 3 seeds"
 base:
   env: gym:Pendulum-v1
   labelling: ltlsafe.envs.examples.continuous:pendulum    # fast, upright
   abstraction: labels
   spec: "G !fast"
   algo: sac
-  cost_limit: 5
+  cost_limit: 1
+  lagrangian_lr: 0.1         # λ steps once per finished episode: few in 8,000 steps
   total_timesteps: 8000
   learning_rate: 0.001
   gamma: 0.99
@@ -30,7 +31,7 @@ grid:
       mode: [none, lagrangian]
 select:
   safety_metric: violations
-  threshold: 5.0
+  threshold: 1.0
   reward_metric: reward_mean
 quick:
   seeds: [0]
