@@ -146,11 +146,16 @@ def test_memoised_states_are_not_simulated_again() -> None:
 
 
 def test_horizon_is_validated() -> None:
-    with pytest.raises(ConfigError, match="shield_horizon: shield_kind 'lookahead' needs a whole number >= 1, got 0"):
+    with pytest.raises(
+        ConfigError,
+        match="shield_horizon: shield_kind 'lookahead' needs a whole number >= 1, got 0",
+    ):
         _config("lookahead", shield_horizon=0)
     with pytest.raises(ConfigError, match="shield_horizon: expected int"):
         _config("lookahead", shield_horizon=2.5)
-    with pytest.raises(ConfigError, match="shield_horizon: shield_kind 'one_step' takes no horizon"):
+    with pytest.raises(
+        ConfigError, match="shield_horizon: shield_kind 'one_step' takes no horizon"
+    ):
         _config("one_step", shield_horizon=2)
     with pytest.raises(ConfigError, match="shield_kind: 'lookahead' .* shield_simulate: true"):
         _config("lookahead", shield_simulate=False)
