@@ -65,7 +65,19 @@ def safety_quantity(experiment: str) -> str:
 
 
 def _mode_colour(mode: str) -> str:
-    return _MODE_COLOURS.get(mode, "#7f7f7f")
+    """The arm's colour: its mode's (``"sac penalty"`` is coloured as ``penalty``)."""
+    return _MODE_COLOURS.get(mode, _MODE_COLOURS.get(mode.rpartition(" ")[2], "#7f7f7f"))
+
+
+#: Marker per learner of a sweep over learners (``"<algo> <mode>"`` arms), in order.
+_LEARNER_MARKERS = ("o", "^", "s", "D", "v", "P")
+
+
+def _learner_marker(arm: str, learners: list[str]) -> str:
+    learner = arm.rpartition(" ")[0]
+    if learner not in learners:
+        return "o"
+    return _LEARNER_MARKERS[learners.index(learner) % len(_LEARNER_MARKERS)]
 
 
 def reward_episodes(df: pd.DataFrame, sweep_dir: Path, out: Path) -> Figure | None:
@@ -383,12 +395,15 @@ def pareto(table: pd.DataFrame, best: dict[str, Any], out: Path) -> Figure | Non
         return None
     fig, ax = plt.subplots(figsize=(6.5, 4.4))
     arm = "arm" if "arm" in table else "mode"
-    for mode in sorted(set(table.get(arm, pd.Series(["run"] * len(table))).astype(str))):
+    arms = sorted(set(table.get(arm, pd.Series(["run"] * len(table))).astype(str)))
+    learners = sorted({a.rpartition(" ")[0] for a in arms} - {""})
+    for mode in arms:
         sel = table[table[arm].astype(str) == mode] if arm in table else table
         ax.scatter(
             sel["safety"],
             sel["reward"],
             color=_mode_colour(mode),
+            marker=_learner_marker(mode, learners),
             alpha=0.7,
             label=_MODE_LABELS.get(mode, mode),
             s=25,
