@@ -211,3 +211,11 @@ def test_the_schema_keeps_float_actions_float_and_discrete_ones_int16() -> None:
     mixed = pd.DataFrame({**base, "action_0": [1, 2], "action_1": [0.5, 0.5], **rest})
     with pytest.raises(TrajectoryError, match="action_1"):
         validate_trajectories(mixed)
+
+
+def test_the_trajectory_width_counts_one_column_per_box_action_entry() -> None:
+    from ltlsafe.limits import BOOKKEEPING_COLUMNS
+    from ltlsafe.rollout.episodes import trajectory_width
+
+    # Pendulum: 3 observation numbers, 1 torque, the labels fast and upright.
+    assert trajectory_width(pendulum()) == (200, 3 + 1 + 2 + BOOKKEEPING_COLUMNS)

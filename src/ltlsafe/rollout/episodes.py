@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from typing import TYPE_CHECKING, Any
 
+import gymnasium
 import numpy as np
 
 from ltlsafe.logic.monitor import Verdict
@@ -147,7 +148,13 @@ def trajectory_width(config: Any) -> tuple[int, int]:
     core = make_core(config, num_envs=1)
     try:
         obs = int(getattr(core.single_observation_space, "shape", (1,))[0] or 1)
-        actions = len(sub_action_counts(core.single_action_space))
+        space = core.single_action_space
+        # A Box action is stored as one float column per entry; a discrete one per sub-action.
+        actions = (
+            int(np.prod(space.shape))
+            if isinstance(space, gymnasium.spaces.Box)
+            else len(sub_action_counts(space))
+        )
         labels = len(getattr(core, "label_names", ()))
         extras = len(getattr(core, "extra_names", ()))
     finally:
