@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from ltlsafe.cli import main
@@ -14,6 +15,7 @@ from ltlsafe.experiments.grid import load_sweep
 from ltlsafe.experiments.studies import config_path
 
 ROOT = Path(__file__).resolve().parents[2]
+MODES = ("none", "penalty", "lagrangian")
 
 
 def test_the_study_file_sweeps_both_learners_in_every_mode_over_three_seeds() -> None:
@@ -39,8 +41,9 @@ def test_the_quick_study_runs_end_to_end(tmp_path: Path) -> None:
     out = tmp_path / "cheetah"
     code = main(["reproduce", "halfcheetah_velocity", "--quick", "--out", str(out), "--no-display"])
     assert code == 0
-    results = (out / "results.csv").read_text()
-    assert results.count(",ok,") == 6, results
+    results = pd.read_csv(out / "results.csv")
+    assert list(results["status"]) == ["ok"] * 6, results[["run_id", "status", "error"]]
+    assert set(results["arm"]) == {f"{a} {m}" for a in ("ppo", "sac") for m in MODES}
     tables = (out / "tables.md").read_text()
     assert "Beside a published table" in tables and "PPOLag (OmniSafe)" in tables
     claims = json.loads((out / "claims.json").read_text())

@@ -254,7 +254,11 @@ def test_a_node_killed_mid_sweep_loses_no_cell(cluster: Cluster, tmp_path: Path)
         proc = subprocess.Popen(args, stdout=sink, stderr=subprocess.STDOUT, env=cluster.env)
     try:
         victim, dead_worker, done_there = _wait_for_victim(proc, out / "runs", cluster.worker)
-        os.kill(raylet, signal.SIGKILL)  # the node dies, and its workers with it
+        # The node dies, and its workers with it: a real node loss takes every process at
+        # once, while a worker outliving its raylet for a moment could finish the cell.
+        os.kill(raylet, signal.SIGKILL)
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(dead_worker, signal.SIGKILL)
         code = proc.wait(timeout=SWEEP_S)
     finally:
         if proc.poll() is None:
