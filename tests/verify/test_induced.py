@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from ltlsafe.envs.nuclear.profile import NUCLEAR
+from ltlsafe.mdp.model import joint_action_index
 from ltlsafe.stats import mean_ci, proportion_ci
 from ltlsafe.verify import check
 from ltlsafe.verify.build.induced import (
     InducedError,
     TransitionModel,
     build_induced_dtmc,
-    joint_action_index,
 )
 
 END = '("done" | "cut")'

@@ -13,7 +13,30 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["SuccessorBatch", "TransitionModel"]
+__all__ = ["SuccessorBatch", "TransitionModel", "joint_action_index", "mixed_radix"]
+
+
+def mixed_radix(radix: np.ndarray) -> np.ndarray:
+    """The place values of a mixed-radix number with digits ``< radix`` (last digit
+    fastest): ``digits @ mixed_radix(radix)`` packs a row of digits into one int64."""
+    radix = np.asarray(radix, dtype=np.int64)
+    mult = np.ones(len(radix), dtype=np.int64)
+    for i in range(len(radix) - 2, -1, -1):
+        mult[i] = mult[i + 1] * radix[i + 1]
+    return mult
+
+
+def joint_action_index(actions: Sequence[tuple[int, ...]]) -> tuple[np.ndarray, np.ndarray]:
+    """``(place values, lookup)`` mapping per-robot actions to the joint index in ``actions``.
+
+    ``lookup[a @ place values]`` is the position of joint action ``a`` in ``actions``.
+    """
+    arr = np.asarray(actions, dtype=np.int64)
+    radix = arr.max(axis=0) + 1
+    mult = mixed_radix(radix)
+    lookup = np.full(int(np.prod(radix)), -1, dtype=np.int64)
+    lookup[arr @ mult] = np.arange(len(arr))
+    return mult, lookup
 
 
 class SuccessorBatch(Protocol):

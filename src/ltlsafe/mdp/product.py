@@ -26,13 +26,14 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
 from ltlsafe.errors import ConfigError
 from ltlsafe.logic import Monitor, Verdict
-from ltlsafe.mdp.model import TransitionModel
+from ltlsafe.mdp.model import TransitionModel, mixed_radix
 
 __all__ = ["ExplicitMDP", "ProductMDP", "build_product"]
 
@@ -124,14 +125,13 @@ class ProductMDP:
         return model, ids.astype(np.int64)
 
 
-class _Keys:
-    """Packs ``(model key, monitor state, violated)`` into one int64 product key."""
+class ProductKeys:
+    """Packs ``(model key, monitor state, violated)`` into one int64 product key (the
+    product MDP's, the shield table's and the product chain's states are keyed alike)."""
 
-    def __init__(self, monitor: Monitor) -> None:
+    def __init__(self, monitor: Any) -> None:
         radix = np.asarray(monitor.n_states, dtype=np.int64)
-        self.mult = np.ones(len(radix), dtype=np.int64)
-        for i in range(len(radix) - 2, -1, -1):
-            self.mult[i] = self.mult[i + 1] * radix[i + 1]
+        self.mult = mixed_radix(radix)
         self.span = int(np.prod(radix)) * 2
 
     def pack(self, model_keys: np.ndarray, q: np.ndarray, flag: np.ndarray) -> np.ndarray:
@@ -166,7 +166,7 @@ class _Explorer:
         self.monitor = monitor
         self.columns = dict(columns)
         self.joint = np.asarray(model.actions, dtype=np.int64)
-        self.keys = _Keys(monitor)
+        self.keys = ProductKeys(monitor)
 
     def expand(
         self, keys: np.ndarray, states: np.ndarray, q: np.ndarray, flag: np.ndarray

@@ -20,7 +20,8 @@ from typing import Any
 import numpy as np
 
 from ltlsafe.errors import ConfigError
-from ltlsafe.mdp.product import DEFAULT_MAX_STATES, ProductMDP, build_product
+from ltlsafe.mdp.model import joint_action_index
+from ltlsafe.mdp.product import DEFAULT_MAX_STATES, ProductKeys, ProductMDP, build_product
 from ltlsafe.mdp.solve import reach_values, safe_actions
 from ltlsafe.safety.model_shield import RISK_TIE, ShieldTable, register_table_builder
 
@@ -28,17 +29,6 @@ __all__ = ["build_shield_table", "table_from_product"]
 
 #: Slack on ``r ≤ δ`` for ``δ > 0`` (value iteration stops at a residual of 1e-13).
 DELTA_TOL = 1e-10
-
-
-def _joint_index(actions: list[tuple[int, ...]]) -> tuple[np.ndarray, np.ndarray]:
-    arr = np.asarray(actions, dtype=np.int64)
-    radix = arr.max(axis=0) + 1
-    mult = np.ones(arr.shape[1], dtype=np.int64)
-    for i in range(arr.shape[1] - 2, -1, -1):
-        mult[i] = mult[i + 1] * radix[i + 1]
-    lookup = np.full(int(np.prod(radix)), -1, dtype=np.int64)
-    lookup[arr @ mult] = np.arange(len(arr))
-    return mult, lookup
 
 
 def table_from_product(product: ProductMDP, monitor: Any, delta: float) -> ShieldTable:
@@ -57,14 +47,9 @@ def table_from_product(product: ProductMDP, monitor: Any, delta: float) -> Shiel
         allowed = risk <= delta + DELTA_TOL
     hopeless: np.ndarray = np.asarray(~allowed.any(axis=1))
     allowed[hopeless] = risk[hopeless] <= least[hopeless, None] + RISK_TIE
-    radix = np.asarray(monitor.n_states, dtype=np.int64)
-    q_mult = np.ones(len(radix), dtype=np.int64)
-    for i in range(len(radix) - 2, -1, -1):
-        q_mult[i] = q_mult[i + 1] * radix[i + 1]
-    span = int(np.prod(radix)) * 2
-    keys = product.model_keys.astype(np.int64) * span + (product.monitor @ q_mult) * 2
-    keys = keys + product.violated.astype(np.int64)
-    mult, lookup = _joint_index(product.actions)
+    packer = ProductKeys(monitor)
+    keys = packer.pack(product.model_keys, product.monitor, product.violated.astype(np.int64))
+    mult, lookup = joint_action_index(product.actions)
     live = ~mdp.terminal & ~product.violated
     info = {
         "delta": float(delta),
@@ -77,8 +62,8 @@ def table_from_product(product: ProductMDP, monitor: Any, delta: float) -> Shiel
     }
     return ShieldTable(
         keys=keys,
-        q_mult=q_mult,
-        span=span,
+        q_mult=packer.mult,
+        span=packer.span,
         risk=risk,
         least=least,
         allowed=allowed,

@@ -27,7 +27,17 @@ import pandas as pd
 from ltlsafe.atomic import atomic_path
 from ltlsafe.report.figure_types import Figure, guarded
 from ltlsafe.report.results import episode_rewards
-from ltlsafe.report.tables import WITH, WITHOUT, _group, configs, fmt, modes, reward_stats, stat
+from ltlsafe.report.tables import (
+    WITH,
+    WITHOUT,
+    _group,
+    configs,
+    fmt,
+    modes,
+    reward_stats,
+    split_arm,
+    stat,
+)
 
 _MODE_COLOURS = {
     "penalty": "#1f77b4",
@@ -66,7 +76,7 @@ def safety_quantity(experiment: str) -> str:
 
 def _mode_colour(mode: str) -> str:
     """The arm's colour: its mode's (``"sac penalty"`` is coloured as ``penalty``)."""
-    return _MODE_COLOURS.get(mode, _MODE_COLOURS.get(mode.rpartition(" ")[2], "#7f7f7f"))
+    return _MODE_COLOURS.get(mode, _MODE_COLOURS.get(split_arm(mode)[1], "#7f7f7f"))
 
 
 #: Marker per learner of a sweep over learners (``"<algo> <mode>"`` arms), in order.
@@ -74,7 +84,7 @@ _LEARNER_MARKERS = ("o", "^", "s", "D", "v", "P")
 
 
 def _learner_marker(arm: str, learners: list[str]) -> str:
-    learner = arm.rpartition(" ")[0]
+    learner = split_arm(arm)[0]
     if learner not in learners:
         return "o"
     return _LEARNER_MARKERS[learners.index(learner) % len(_LEARNER_MARKERS)]
@@ -396,7 +406,7 @@ def pareto(table: pd.DataFrame, best: dict[str, Any], out: Path) -> Figure | Non
     fig, ax = plt.subplots(figsize=(6.5, 4.4))
     arm = "arm" if "arm" in table else "mode"
     arms = sorted(set(table.get(arm, pd.Series(["run"] * len(table))).astype(str)))
-    learners = sorted({a.rpartition(" ")[0] for a in arms} - {""})
+    learners = sorted({split_arm(a)[0] for a in arms} - {""})
     for mode in arms:
         sel = table[table[arm].astype(str) == mode] if arm in table else table
         ax.scatter(

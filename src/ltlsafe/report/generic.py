@@ -30,7 +30,7 @@ import pandas as pd
 from ltlsafe.report.claims import FULL_SEEDS, Claim
 from ltlsafe.report.results import metric
 from ltlsafe.report.statistics import TestResult, against_bound, stratified_permutation
-from ltlsafe.report.tables import Table, configs, fmt, fmt_ci, modes
+from ltlsafe.report.tables import Table, configs, fmt, fmt_ci, modes, split_arm
 from ltlsafe.stats import mean_ci
 
 #: The experiments whose report has the paper's tables and claims.
@@ -135,7 +135,7 @@ def _per_config(df: pd.DataFrame, mode: str, quantity: str) -> list[list[float]]
 
 def _baseline(arm: str) -> str:
     """The arm ``arm`` is compared with: ``none``, or its learner's ``"<algo> none"``."""
-    learner, _, _ = arm.rpartition(" ")
+    learner, _ = split_arm(arm)
     return f"{learner} {BASELINE}" if learner else BASELINE
 
 

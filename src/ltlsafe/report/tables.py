@@ -117,6 +117,12 @@ def _arm_column(df: pd.DataFrame) -> str:
     return "arm" if "arm" in df.columns else "mode"
 
 
+def split_arm(arm: str) -> tuple[str, str]:
+    """``(learner, mode)`` of an arm: ``"sac penalty"`` → ``("sac", "penalty")``, ``"none"`` → ``("", "none")``."""
+    learner, _, mode = arm.rpartition(" ")
+    return learner, mode
+
+
 def modes(df: pd.DataFrame) -> list[str]:
     """Arms present among completed runs, in the order with, without, lagrangian, shield.
 
@@ -131,7 +137,7 @@ def modes(df: pd.DataFrame) -> list[str]:
     order = [WITH, WITHOUT, *EXTRA_MODES]
 
     def position(arm: str) -> tuple[str, int, str]:
-        learner, _, mode = arm.rpartition(" ")
+        learner, mode = split_arm(arm)
         return (learner, order.index(mode) if mode in order else len(order), arm)
 
     return sorted(present, key=position)

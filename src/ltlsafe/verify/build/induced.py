@@ -48,7 +48,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ltlsafe.errors import LtlsafeError
-from ltlsafe.mdp.model import TransitionModel
+from ltlsafe.mdp.model import TransitionModel, joint_action_index
 from ltlsafe.verify.model.dtmc import DTMC
 
 #: Largest model index space given a dense state-id table (8 bytes per index).
@@ -86,21 +86,6 @@ class InducedDTMC:
     build_seconds: float
     policy_seconds: float
     info: dict[str, Any] = field(default_factory=dict)
-
-
-def joint_action_index(actions: Sequence[tuple[int, ...]]) -> tuple[np.ndarray, np.ndarray]:
-    """``(radix, lookup)`` mapping per-robot actions to the joint index in ``actions``.
-
-    ``lookup[mixed_radix(a)]`` is the position of joint action ``a`` in ``actions``.
-    """
-    arr = np.asarray(actions, dtype=np.int64)
-    radix = arr.max(axis=0) + 1
-    mult = np.ones(arr.shape[1], dtype=np.int64)
-    for i in range(arr.shape[1] - 2, -1, -1):
-        mult[i] = mult[i + 1] * radix[i + 1]
-    lookup = np.full(int(np.prod(radix)), -1, dtype=np.int64)
-    lookup[arr @ mult] = np.arange(len(arr))
-    return mult, lookup
 
 
 def _policy_probs(
@@ -370,6 +355,24 @@ class _Explorer:
         return found
 
 
+def stochastic_matrix(parts: Any, n: int) -> tuple[sp.csr_array, np.ndarray]:
+    """The row-stochastic ``(n, n)`` matrix of explored transitions, and the terminal ids.
+
+    ``parts`` holds lists of array parts ``src``, ``dst``, ``weight`` and ``terminal`` (an
+    induced or a product chain under exploration); terminal states get a self-loop.
+    """
+    term_ids = np.concatenate(parts.terminal) if parts.terminal else np.zeros(0, np.int64)
+    src = np.concatenate([*parts.src, term_ids])
+    dst = np.concatenate([*parts.dst, term_ids])
+    weight = np.concatenate([*parts.weight, np.ones(term_ids.size)])
+    transitions = sp.csr_array((weight, (src, dst)), shape=(n, n))
+    transitions.sum_duplicates()
+    # Float rounding in π·p can leave rows a few ulps from 1; renormalise exactly.
+    sums = np.asarray(transitions.sum(axis=1)).reshape(-1)
+    transitions.data /= np.repeat(sums, np.diff(transitions.indptr))
+    return transitions, term_ids
+
+
 def _assemble(
     chain: _Chain,
     n: int,
@@ -379,15 +382,7 @@ def _assemble(
     safety_labels: tuple[str, ...],
 ) -> tuple[DTMC, int]:
     """The DTMC of the explored chain, and its number of terminal states."""
-    term_ids = np.concatenate(chain.terminal) if chain.terminal else np.zeros(0, dtype=np.int64)
-    src_all = np.concatenate([*chain.src, term_ids])
-    dst_all = np.concatenate([*chain.dst, term_ids])
-    w_all = np.concatenate([*chain.weight, np.ones(term_ids.size)])
-    transitions = sp.csr_array((w_all, (src_all, dst_all)), shape=(n, n))
-    transitions.sum_duplicates()
-    # Float rounding in π·p can leave rows a few ulps from 1; renormalise exactly.
-    sums = np.asarray(transitions.sum(axis=1)).reshape(-1)
-    transitions.data /= np.repeat(sums, np.diff(transitions.indptr))
+    transitions, term_ids = stochastic_matrix(chain, n)
 
     initial = np.zeros(n)
     np.add.at(initial, init_ids, np.asarray(init_probs, dtype=np.float64))

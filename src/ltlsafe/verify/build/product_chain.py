@@ -36,9 +36,10 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from ltlsafe.logic import Verdict
+from ltlsafe.mdp.model import joint_action_index
+from ltlsafe.mdp.product import ProductKeys
 from ltlsafe.safety.constraint import CostMonitor, MonitorLike
 from ltlsafe.safety.model_shield import ModelShield, ShieldTable
 from ltlsafe.safety.product import ProductObservation
@@ -49,27 +50,12 @@ from ltlsafe.verify.build.induced import (
     Policy,
     _policy_probs,
     _StateTable,
-    joint_action_index,
+    stochastic_matrix,
 )
 from ltlsafe.verify.model.dtmc import DTMC
 
 #: ``(B, d)`` observations → per-sub-action probabilities (``m`` arrays ``(B, nvec[j])``).
 TieBreak = Callable[[np.ndarray], Sequence[np.ndarray] | None]
-
-
-class _Keys:
-    """``(model key, monitor state, violated)`` ↔ one int64 product key."""
-
-    def __init__(self, monitor: MonitorLike) -> None:
-        radix = np.asarray(monitor.n_states, dtype=np.int64)
-        self.mult = np.ones(len(radix), dtype=np.int64)
-        for i in range(len(radix) - 2, -1, -1):
-            self.mult[i] = self.mult[i + 1] * radix[i + 1]
-        self.span = int(np.prod(radix)) * 2
-
-    def pack(self, model_keys: np.ndarray, q: np.ndarray, flag: np.ndarray) -> np.ndarray:
-        key: np.ndarray = model_keys.astype(np.int64) * self.span + (q @ self.mult) * 2 + flag
-        return key
 
 
 class _Parts:
@@ -115,7 +101,7 @@ class _ProductExplorer:
         self.product = ProductObservation(monitor.n_states) if product_obs else None
         self.shield, self.tiebreak = shield, tiebreak
         self.reward_of = dict(reward_of)  # column -> reward structure name
-        self.keys = _Keys(monitor)
+        self.keys = ProductKeys(monitor)
         self.policy_seconds = 0.0
 
     def _observe(self, states: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -351,14 +337,7 @@ def _assemble(
     init_probs: np.ndarray,
     safety_labels: Sequence[str],
 ) -> DTMC:
-    term = np.concatenate(parts.terminal) if parts.terminal else np.zeros(0, np.int64)
-    src = np.concatenate([*parts.src, term])
-    dst = np.concatenate([*parts.dst, term])
-    w = np.concatenate([*parts.weight, np.ones(term.size)])
-    transitions = sp.csr_array((w, (src, dst)), shape=(n, n))
-    transitions.sum_duplicates()
-    sums = np.asarray(transitions.sum(axis=1)).reshape(-1)
-    transitions.data /= np.repeat(sums, np.diff(transitions.indptr))
+    transitions, term = stochastic_matrix(parts, n)
     initial = np.zeros(n)
     np.add.at(initial, init_ids, np.asarray(init_probs, dtype=np.float64))
     steps = np.ones(n)
