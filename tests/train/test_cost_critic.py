@@ -201,6 +201,11 @@ def test_a_sac_lagrangian_run_evaluates_verifies_and_loads_back(tmp_path: Path) 
         saved = th.load(fh, weights_only=True)
     for name, value in model.cost_critic.state_dict().items():
         assert th.equal(value, saved[name]), name
+    # The SB3 way: the learner's own class loads its own zip, cost critic and λ included.
+    sb3_way = SACLagrangian.load(run / "model.zip", device="cpu")
+    assert sb3_way.lagrangian_lambda == result.final_lambda
+    for name, value in sb3_way.cost_critic.state_dict().items():
+        assert th.equal(value, saved[name]), name
     assert learner_class("sac", "none").__name__ == "SAC"  # other modes: SB3's own class
 
 

@@ -13,14 +13,15 @@ from typing import Any
 def register(subparsers: Any) -> None:
     """Add the ``train`` and ``evaluate`` sub-commands."""
     from ltlsafe.config import describe_fields
+    from ltlsafe.learners import ALGO_NAMES
 
     train = subparsers.add_parser(
         "train",
-        help="train PPO under an LTL constraint (none | penalty | lagrangian | shield)",
+        help="train an agent under an LTL constraint (none | penalty | lagrangian | shield)",
         description=(
-            "Train Stable-Baselines3 PPO on a batched ltlsafe environment under an LTL "
-            "constraint and write a run directory (config.json, run.json, progress.csv, "
-            "model.zip)."
+            f"Train a Stable-Baselines3 learner (algo: {', '.join(ALGO_NAMES)}; ppo by "
+            "default) on a batched ltlsafe environment under an LTL constraint and write a "
+            "run directory (config.json, run.json, progress.csv, model.zip)."
         ),
         epilog="config keys (YAML file and --set):\n" + describe_fields(),
         formatter_class=argparse.RawDescriptionHelpFormatter,
