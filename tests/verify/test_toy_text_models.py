@@ -235,3 +235,16 @@ def test_train_evaluate_verify_induced_through_the_cli(tmp_path: Path) -> None:
     p_hole = induced["values"]["builtin"]["ever_hole"]
     assert 0.0 < p_hole < 1.0
     assert (run / "dtmc" / "induced.tra").is_file()
+
+
+def test_a_spec_outside_pctl_is_skipped_pointing_at_its_monitor_verdict(tmp_path: Path) -> None:
+    run = tmp_path / "nested"
+    config = {**TRAIN, "spec": "G (goal -> X !hole)", "total_timesteps": 128}
+    sets = [a for k, v in config.items() for a in ("--set", f"{k}={json.dumps(v)}")]
+    assert main(["train", "--out", str(run), *sets]) == 0
+    assert main(["evaluate", str(run), "--episodes", "5"]) == 0
+    assert main(["verify", str(run), "--backend", "builtin"]) == 0
+    report = json.loads((run / "verify.json").read_text())
+    reason = report["skipped"]["spec"]
+    assert "nested path operator 'X'" in reason and "no_violation" in reason
+    assert 0.0 <= report["results"]["no_violation"]["trajectory"]["builtin"] <= 1.0

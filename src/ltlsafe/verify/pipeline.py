@@ -338,6 +338,12 @@ def _check_all(
                 if isinstance(exc, LabelError):  # its message quotes the property
                     raise LabelError(f"--prop: {reason}") from None
                 raise ConfigError(f"--prop {text!r}: {reason}") from None
+            if name == "spec" and "no_violation" in props:
+                # Any spec's monitor verdict is checkable: say where the value is.
+                reason += (
+                    "; no_violation, the chance the spec's monitor never reports a "
+                    "violation, is its value over the episode"
+                )
             skipped[name] = reason
             continue
         usable[name] = text
