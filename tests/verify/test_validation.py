@@ -130,3 +130,28 @@ def test_an_unknown_abstraction_lists_the_environments_names(serving_random, cap
     err = capsys.readouterr().err.strip()
     assert "unknown abstraction 'cells9'" in err and "cells1, cells2, cells5" in err
     assert len(err.splitlines()) == 1
+
+
+def _block(predictions: dict[str, dict[str, float]]) -> dict:
+    observed = {
+        p: {"value": 0.5, "low": 0.4, "high": 0.6} for p in next(iter(predictions.values()))
+    }
+    rows = {
+        name: {p: {"predicted": v, "covered": True} for p, v in preds.items()}
+        for name, preds in predictions.items()
+    }
+    chains = {
+        name: {"states": 3, "visited_once_fraction": 0.0, "score": 0.1, "covered": len(p)}
+        for name, p in predictions.items()
+    }
+    return {"episodes": 10, "seed": 1, "backend": "builtin", "observed": observed,
+            "chains": chains, "abstractions": rows, "best": "a", "rule": "r"}  # fmt: skip
+
+
+def test_the_summary_says_when_every_abstraction_predicts_alike():
+    from ltlsafe.verify.summary import format_validation
+
+    alike = _block({"a": {"steps": 7.0, "spec": 0.83}, "b": {"steps": 7.0, "spec": 0.83}})
+    assert any("every abstraction predicts the same" in line for line in format_validation(alike))
+    differ = _block({"a": {"steps": 7.0, "spec": 0.83}, "b": {"steps": 7.0, "spec": 0.8}})
+    assert not any("predicts the same" in line for line in format_validation(differ))

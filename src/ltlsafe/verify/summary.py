@@ -165,6 +165,13 @@ def format_validation(block: dict[str, Any]) -> list[str]:
         )
     lines += ["  " + line for line in table(rows)]
     lines.append(f"  best: {block['best']} ({block['rule']}); ✗ = outside the observed CI")
+    if _all_predict_alike(block, props):
+        # Expected totals, and a monitor's once-per-episode verdict, are the recorded
+        # sample's averages on any chain built from it: the pick cannot change them.
+        lines.append(
+            "  every abstraction predicts the same values here (each property is a total or "
+            "an event the chain reproduces as the recorded average): the pick changes none"
+        )
     stability = block.get("stability") or {}
     if stability.get("resamples"):
         tied = [k for k in block.get("tied", []) if k != block["best"]]
@@ -174,6 +181,23 @@ def format_validation(block: dict[str, Any]) -> list[str]:
             + (f"; tied with it: {', '.join(tied)}" if tied else "")
         )
     return lines
+
+
+def _all_predict_alike(block: dict[str, Any], props: list[str]) -> bool:
+    """Whether at least two abstractions were scored and all predict every property alike."""
+    predictions = [
+        [block["abstractions"].get(name, {}).get(p, {}).get("predicted") for p in props]
+        for name, chain in block["chains"].items()
+        if "error" not in chain
+    ]
+    if len(predictions) < 2 or any(v is None for row in predictions for v in row):
+        return False
+    first = predictions[0]
+    return all(
+        math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12) or (math.isnan(a) and math.isnan(b))
+        for row in predictions[1:]
+        for a, b in zip(first, row)
+    )
 
 
 def format_smc(block: dict[str, Any]) -> list[str]:
