@@ -181,8 +181,9 @@ def test_a_stochastic_environment_warns() -> None:
         build_venv(config, num_envs=1).close()
 
 
-def test_induced_verification_refuses_a_lookahead_run() -> None:
-    with pytest.raises(InducedError, match="shield_kind 'lookahead'"):
+def test_induced_verification_refuses_a_lookahead_run_without_a_deterministic_model() -> None:
+    # No model to tell (None): the run's search may have stepped samples.
+    with pytest.raises(InducedError, match="lookahead shield searched simulated copies"):
         _shield_of({"shield_kind": "lookahead"}, None, compile_ltl("G !pit"))
 
 

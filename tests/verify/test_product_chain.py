@@ -30,7 +30,7 @@ from ltlsafe.safety.shield import Shield
 from ltlsafe.stats import describe_mean, proportion_ci
 from ltlsafe.verify import check
 from ltlsafe.verify.build.induced import InducedError, build_induced_dtmc
-from ltlsafe.verify.build.product_chain import build_product_chain
+from ltlsafe.verify.build.product_chain import LookaheadReplay, build_product_chain
 from ltlsafe.verify.build.run_chain import _shield_of
 
 LABELLING = "ltlsafe.envs.examples.toy_text:frozen_lake"
@@ -336,3 +336,92 @@ def test_shield_run_verified_exactly_inside_the_monte_carlo_intervals(tmp_path: 
         entry = report["results"][name]
         exact, mc = entry["induced"]["builtin"], entry["mc"]
         assert mc["low"] <= exact <= mc["high"], (name, exact, mc)
+
+
+# ------------------------------------------------------------------ the lookahead shield
+#: A dead end for the one-step shield: a left move must be followed by a down move, and on
+#: the deterministic 4x4 lake the cell left of (0, 2) has a hole below it.
+MOVES = "ltlsafe.envs.examples.toy_text:frozen_lake_moves"
+MOVES_SPEC = "G !hole & G (left -> X down)"
+
+
+def _lookahead_config(horizon: int) -> TrainConfig:
+    return TrainConfig.from_dict(
+        {
+            "env": "gym:FrozenLake-v1",
+            "env_kwargs": {"is_slippery": False, "max_episode_steps": 30},
+            "labelling": MOVES,
+            "spec": MOVES_SPEC,
+            "mode": "shield",
+            "shield_kind": "lookahead",
+            "shield_horizon": horizon,
+            "shield_simulate": True,
+            "n_envs": 16,
+            "n_steps": 8,
+            "batch_size": 16,
+        }
+    )
+
+
+def _moves_chain(shield: object) -> tuple[object, dict[str, float]]:
+    config = _lookahead_config(2)
+    model = get_profile("gym:FrozenLake-v1").make_model(
+        {"env_kwargs": config.env_kwargs, "labelling": MOVES}
+    )
+    chain = build_product_chain(model, compile_ltl(MOVES_SPEC), _uniform, shield=shield)
+    props = [*PROPS, f'R{{"shield_failures"}}=? [F {END}]']
+    names = ("violated", "steps", "goal", "failures")
+    return chain, dict(zip(names, check(chain.dtmc, props, "builtin")))
+
+
+def test_a_one_step_lookahead_is_the_one_step_shield_and_walks_into_the_dead_end() -> None:
+    chain, exact = _moves_chain(LookaheadReplay(1))
+    assert chain.info["shield"] == "lookahead k=1"
+    assert exact["violated"] > 0.05 and exact["failures"] > 0.05
+    _, one_step = _moves_chain("one_step")
+    assert exact == pytest.approx(one_step, abs=1e-12)
+
+
+def test_runtime_lookahead_shield_matches_its_product_chain() -> None:
+    """The chain runs the run's own search on the model; random proposals through the
+    runtime layer (the search on simulated copies) land inside its Monte Carlo intervals."""
+    config = _lookahead_config(2)
+    model = get_profile("gym:FrozenLake-v1").make_model(
+        {"env_kwargs": config.env_kwargs, "labelling": MOVES}
+    )
+    shield, keys = _shield_of(config.to_dict(), model, compile_ltl(MOVES_SPEC))
+    assert keys is None and shield == LookaheadReplay(2)
+    _, exact = _moves_chain(shield)
+    assert exact["violated"] == 0.0 and exact["failures"] == 0.0  # two steps see the dead end
+    episodes = _runtime_episodes(config, 250)
+    assert sum(e["violated"] for e in episodes) == 0
+    low, high = describe_mean([e["l"] for e in episodes])["ci95"]
+    assert low <= exact["steps"] <= high, (exact, low, high)
+    goals = proportion_ci(int(sum(e["r"] > 0 for e in episodes)), len(episodes))
+    assert goals.low <= exact["goal"] <= goals.high, (exact, goals)
+
+
+def test_a_lookahead_shield_on_a_stochastic_lake_is_refused() -> None:
+    with pytest.raises(InducedError, match="lookahead shield searched simulated copies"):
+        _shield_of({"shield_kind": "lookahead", "shield_simulate": True}, _model(), None)
+
+
+def test_a_lookahead_shield_run_is_verified_violation_free_through_the_cli(
+    tmp_path: Path,
+) -> None:
+    run = tmp_path / "ahead"
+    config = {
+        **ONE_STEP,
+        "env_kwargs": {"is_slippery": False, "max_episode_steps": 30},
+        "labelling": MOVES,
+        "spec": MOVES_SPEC,
+        "shield_kind": "lookahead",
+        "shield_horizon": 2,
+    }
+    sets = [a for k, v in config.items() for a in ("--set", f"{k}={json.dumps(v)}")]
+    assert main(["train", "--out", str(run), *sets]) == 0
+    assert main(["evaluate", str(run), "--episodes", "20", "--stochastic"]) == 0
+    assert main(["verify", str(run), "--induced", "--backend", "builtin"]) == 0
+    report = json.loads((run / "verify.json").read_text())
+    assert report["induced"]["dtmc"]["shield"] == "lookahead k=2"
+    assert report["results"]["no_violation"]["induced"]["builtin"] == 1.0  # exactly

@@ -17,7 +17,11 @@ each product state:
    labels as the worst case over the model's outcomes (a label is on if some outcome of
    positive probability has it, a numeric signal its least value — what the built-in
    cores' ``predict_labels`` return, and what simulation gives on a deterministic
-   environment); the model shield reads its table;
+   environment); the model shield reads its table; the lookahead shield runs its very
+   search (:class:`~ltlsafe.safety.lookahead.LookaheadSearch`) on the model instead of on
+   simulated copies (:class:`ModelSimulator`: a deterministic model's one successor, with
+   ``cut`` for the time limit's truncation), which is what simulation gives on the
+   deterministic environment such a run needs;
 3. each outcome of the executed action steps the monitor on the outcome's labels; the
    episode's end (a model-terminal state) takes the monitor's final verdict (``truncated``
    when the model reports ``cut``), as the layer does at run time.
@@ -32,7 +36,8 @@ probability that an episode violates the spec), ``done`` and ``cut``. Its reward
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -40,7 +45,9 @@ import numpy as np
 from ltlsafe.logic import Verdict
 from ltlsafe.mdp.model import joint_action_index
 from ltlsafe.mdp.product import ProductKeys
+from ltlsafe.safety.action_mask import joint_actions
 from ltlsafe.safety.constraint import CostMonitor, MonitorLike
+from ltlsafe.safety.lookahead import LookaheadSearch, LookaheadShield
 from ltlsafe.safety.model_shield import ModelShield, ShieldTable
 from ltlsafe.safety.product import ProductObservation
 from ltlsafe.safety.shield import Shield
@@ -56,6 +63,51 @@ from ltlsafe.verify.model.dtmc import DTMC
 
 #: ``(B, d)`` observations → per-sub-action probabilities (``m`` arrays ``(B, nvec[j])``).
 TieBreak = Callable[[np.ndarray], Sequence[np.ndarray] | None]
+
+
+@dataclass(frozen=True)
+class LookaheadReplay:
+    """The ``shield`` of a ``shield_kind: lookahead`` run: its horizon ``k``."""
+
+    horizon: int
+
+
+class ModelSimulator:
+    """The lookahead search's simulator on a deterministic explicit model, from one state.
+
+    A state is a model state row ``(D,)``; its key is the model's encoding (which carries the
+    step counter of a time-limited model, so every memoised result is exact).
+
+    Raises:
+        InducedError: from :meth:`step`, an action with more than one outcome.
+    """
+
+    def __init__(self, model: Any, state: np.ndarray) -> None:
+        self.model = model
+        self.state = np.asarray(state, dtype=np.int64)
+
+    def root(self) -> np.ndarray:
+        return self.state
+
+    def step(
+        self, state: np.ndarray, candidate: np.ndarray
+    ) -> tuple[np.ndarray, Mapping[str, Any], bool, bool]:
+        out = self.model.successors_batch(state[None, :], np.asarray(candidate)[None, :])
+        (outcomes,) = np.nonzero(np.asarray(out.probs)[0] > 0)
+        if len(outcomes) != 1:
+            raise InducedError(
+                "--induced: the lookahead shield simulated a deterministic environment, but "
+                f"the model gives action {candidate.tolist()} {len(outcomes)} outcomes"
+            )
+        j = int(outcomes[0])
+        nxt = np.asarray(out.next_states)[0, j]
+        labels = {k: np.asarray(v)[0, j].item() for k, v in out.labels.items()}
+        cut = bool(labels.get("cut", False))
+        ends = bool(np.asarray(self.model.is_terminal_batch(nxt[None, :]))[0])
+        return nxt, labels, ends and not cut, cut
+
+    def key(self, state: np.ndarray) -> Hashable:
+        return int(np.asarray(self.model.encode(state[None, :]))[0])
 
 
 class _Parts:
@@ -83,7 +135,7 @@ class _ProductExplorer:
         policy: Policy,
         *,
         product_obs: bool,
-        shield: str | ShieldTable | None,
+        shield: str | ShieldTable | LookaheadReplay | None,
         tiebreak: TieBreak | None,
         reward_of: Mapping[str, str],
         shield_keys: Callable[[np.ndarray], np.ndarray] | None = None,
@@ -100,6 +152,13 @@ class _ProductExplorer:
             )
         self.product = ProductObservation(monitor.n_states) if product_obs else None
         self.shield, self.tiebreak = shield, tiebreak
+        # One search for the whole chain: its memo (keyed by model state and monitor
+        # state) serves every product state, as the run's serves every decision.
+        self.search = (
+            LookaheadSearch(monitor, shield.horizon, joint_actions(self.nvec))
+            if isinstance(shield, LookaheadReplay)
+            else None
+        )
         self.reward_of = dict(reward_of)  # column -> reward structure name
         self.keys = ProductKeys(monitor)
         self.policy_seconds = 0.0
@@ -146,6 +205,10 @@ class _ProductExplorer:
             source = ModelShield(self.shield, cost_monitor, lambda: keys)
             source.violated = flag[s_idx].copy()
             shield = Shield(self.nvec, None, cost_monitor, source=source)
+        elif isinstance(self.shield, LookaheadReplay):
+            shield = Shield(
+                self.nvec, None, cost_monitor, source=self._lookahead(cost_monitor, states[s_idx])
+            )
         else:
             shield = Shield(self.nvec, self._predict(states[s_idx]), cost_monitor)
         result = shield.filter(self.joint[a_idx], rows_probs)
@@ -156,6 +219,17 @@ class _ProductExplorer:
         interventions = np.bincount(s_idx, weights=p * result.intervened, minlength=b)
         failures = np.bincount(s_idx, weights=p * result.failed, minlength=b)
         return out, interventions, failures
+
+    def _lookahead(self, cost_monitor: CostMonitor, rows: np.ndarray) -> LookaheadShield:
+        """The run's lookahead source, its copy ``i`` searched from model state ``rows[i]``."""
+        search, model = self.search, self.model
+        assert search is not None and isinstance(self.shield, LookaheadReplay)
+
+        def values(i: int, q: tuple[int, ...], ids: np.ndarray) -> np.ndarray:
+            found = search.values(ModelSimulator(model, rows[i]), q, np.asarray(ids).tolist())
+            return np.asarray(found, dtype=np.int64)
+
+        return LookaheadShield(cost_monitor, self.nvec, self.shield.horizon, values)
 
     def expand(self, piece: tuple[np.ndarray, ...], parts: _Parts) -> tuple[Any, ...]:
         """Record a chunk's transitions; return what :func:`_register` needs of the successors.
@@ -208,7 +282,7 @@ def build_product_chain(
     policy: Policy,
     *,
     product_obs: bool = False,
-    shield: str | ShieldTable | None = None,
+    shield: str | ShieldTable | LookaheadReplay | None = None,
     tiebreak: TieBreak | None = None,
     rewards: Mapping[str, str] | None = None,
     safety_labels: Sequence[str] = (),
@@ -223,7 +297,9 @@ def build_product_chain(
         monitor: the compiled spec the run was constrained by.
         policy: batched policy (:class:`~ltlsafe.verify.build.induced.Policy`).
         product_obs: the policy reads the monitor state one-hot after the observation.
-        shield: ``None`` (no shield), ``"one_step"``, or the model shield's table.
+        shield: ``None`` (no shield), ``"one_step"``, the model shield's table, or a
+            :class:`LookaheadReplay` (its search runs on ``model``, which must be
+            deterministic).
         tiebreak: the policy's per-sub-action probabilities (the shield's tie-break by the
             policy); ``None`` = the fixed order.
         rewards: reward structure name → an extra of the model's outcomes, or
@@ -282,12 +358,18 @@ def build_product_chain(
         "states_per_second": table.count / seconds if seconds > 0 else float("inf"),
         "product": True,
         "product_obs": bool(product_obs),
-        "shield": None
-        if shield is None
-        else ("model" if isinstance(shield, ShieldTable) else shield),
+        "shield": _shield_name(shield),
     }
     states = np.concatenate([m[1] for m in meta])
     return InducedDTMC(dtmc, states, seconds, explorer.policy_seconds, info)
+
+
+def _shield_name(shield: str | ShieldTable | LookaheadReplay | None) -> str | None:
+    if isinstance(shield, ShieldTable):
+        return "model"
+    if isinstance(shield, LookaheadReplay):
+        return f"lookahead k={shield.horizon}"
+    return shield
 
 
 def _register(

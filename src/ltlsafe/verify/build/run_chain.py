@@ -113,7 +113,8 @@ def run_chain(
 
 
 def _shield_of(config: Mapping[str, Any], model: Any, monitor: Any) -> tuple[Any, Any]:
-    """The shield the run ran with — ``"one_step"`` or the model shield's table — and, for a
+    """The shield the run ran with — ``"one_step"``, the model shield's table or the lookahead
+    shield's :class:`~ltlsafe.verify.build.product_chain.LookaheadReplay` — and, for a
     table of the time-unbounded model (``shield_horizon: unbounded``), the chain state →
     table key function (``None``: the chain model's own ``encode``)."""
     kind = config.get("shield_kind", "one_step")
@@ -131,12 +132,18 @@ def _shield_of(config: Mapping[str, Any], model: Any, monitor: Any) -> tuple[Any
 
         return table, keys
     if kind == "lookahead":
-        # The product chain replays the one-step or the model shield only; a lookahead
-        # shield's choices would need its search on the model, which nothing builds yet.
-        raise InducedError(
-            "--induced: this run's shield is shield_kind 'lookahead', which the exact chain "
-            "does not replay; verify it from trajectories"
-        )
+        # The run searched simulated copies of a deterministic environment; the chain runs
+        # the same search on the model, whose one successor per action is that simulation.
+        if _stochastic(model):
+            raise InducedError(
+                "--induced: this run's lookahead shield searched simulated copies, which on "
+                "a stochastic environment are samples no exact chain describes; verify it "
+                "from trajectories (or train with shield_kind: model)"
+            )
+        from ltlsafe.safety.lookahead import DEFAULT_HORIZON
+        from ltlsafe.verify.build.product_chain import LookaheadReplay
+
+        return LookaheadReplay(int(config.get("shield_horizon") or DEFAULT_HORIZON)), None
     if config.get("shield_simulate") and _stochastic(model):
         raise InducedError(
             "--induced: this shield run predicted labels by simulating one sampled step "
