@@ -120,3 +120,23 @@ def test_the_shield_on_slippery_frozenlake_no_longer_reports_zero_violations(
     # A random walker on slippery 4x4 falls in most episodes (59 of 60 here); the shield, acting on sampled
     # predictions, blocks some moves but cannot stop slips (it stopped every one before).
     assert summary["metrics"]["violations_per_episode"]["mean"] > 0.2
+
+
+def test_a_simulation_copy_shares_only_a_toy_text_chains_read_only_parts() -> None:
+    import gymnasium as gym
+
+    from ltlsafe.envs.generic.simulate import simulation_copy
+
+    env = gym.make("FrozenLake-v1", is_slippery=False)
+    env.reset(seed=0)
+    sim = simulation_copy(env)
+    assert sim.unwrapped.P is env.unwrapped.P and sim.unwrapped.desc is env.unwrapped.desc
+    assert sim.unwrapped.action_space is env.unwrapped.action_space
+    assert sim.unwrapped is not env.unwrapped and sim is not env
+    sim.step(2)  # right: the copy moves, the original and its step counter do not
+    assert int(sim.unwrapped.s) == 1 and int(env.unwrapped.s) == 0
+    assert env.get_wrapper_attr("_elapsed_steps") == 0
+    other = gym.make("CartPole-v1")
+    other.reset(seed=0)
+    copied = simulation_copy(other)
+    assert copied.unwrapped.action_space is not other.unwrapped.action_space  # copied whole

@@ -192,3 +192,22 @@ def test_every_learner_is_in_the_table_with_a_class() -> None:
     )
     for name in ALGORITHMS:
         assert hasattr(algorithm_class(name), "load")
+
+
+def test_maskable_ppo_evaluates_under_its_mask(tmp_path: Path) -> None:
+    """It trained on the masked distribution; acting unmasked would evaluate another policy."""
+    from ltlsafe.rollout.actors import MaskedModelActor, ModelActor, make_actor
+    from ltlsafe.rollout.episodes import rollout
+
+    config = lake("maskable_ppo", mode="shield", shield_simulate=True)
+    train(config, tmp_path / "m")
+    model = load_model(tmp_path / "m" / "model.zip")
+    venv = build_venv(config, num_envs=40, seed=5)
+    actor = make_actor(config, venv, "model", seed=0, deterministic=False, model=model)
+    assert isinstance(actor, MaskedModelActor)
+    _, masked = rollout(venv, actor, 40)
+    assert masked["interventions"].sum() == 0  # Discrete: the mask is the safe set
+    venv = build_venv(config, num_envs=40, seed=5)
+    _, unmasked = rollout(venv, ModelActor(model, False), 40)
+    assert unmasked["interventions"].sum() > 0  # its raw network proposes holes
+    assert isinstance(make_actor(lake("ppo"), venv, "model", seed=0, model=model), ModelActor)

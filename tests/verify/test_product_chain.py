@@ -425,3 +425,36 @@ def test_a_lookahead_shield_run_is_verified_violation_free_through_the_cli(
     report = json.loads((run / "verify.json").read_text())
     assert report["induced"]["dtmc"]["shield"] == "lookahead k=2"
     assert report["results"]["no_violation"]["induced"]["builtin"] == 1.0  # exactly
+
+
+def test_a_maskable_ppo_shield_run_is_verified_under_its_mask(tmp_path: Path) -> None:
+    """Evaluation and the exact chain both propose from the masked distribution."""
+    from ltlsafe.rollout.model_io import load_model
+    from ltlsafe.verify.build.induced import sb3_policy
+    from ltlsafe.verify.build.run_chain import run_chain
+
+    run = tmp_path / "masked"
+    config = {**ONE_STEP, "algo": "maskable_ppo", "total_timesteps": 512, "seed": 1}
+    sets = [a for k, v in config.items() for a in ("--set", f"{k}={json.dumps(v)}")]
+    assert main(["train", "--out", str(run), *sets]) == 0
+    assert main(["evaluate", str(run), "--episodes", "100", "--stochastic"]) == 0
+    summary = json.loads((run / "eval" / "summary.json").read_text())
+    assert summary["metrics"]["interventions_per_episode"]["mean"] == 0.0  # the mask held
+    assert main(["verify", str(run), "--induced", "--backend", "builtin"]) == 0
+    report = json.loads((run / "verify.json").read_text())
+    assert report["induced"]["dtmc"]["masked"] is True
+    done = report["results"]["done"]
+    low, high = done["mc"]["low"], done["mc"]["high"]
+    assert low <= done["induced"]["builtin"] <= high, done
+    # The chain proposes under the mask too: no intervention, exactly; unmasked, many.
+    profile = get_profile("gym:FrozenLake-v1")
+    saved = json.loads((run / "config.json").read_text())
+    from ltlsafe.rundir import RunDir
+
+    chain = run_chain(profile, saved, RunDir(run), SPEC, deterministic=False)
+    interventions = f'R{{"interventions"}}=? [F {END}]'
+    assert check(chain.dtmc, [interventions], "builtin")[0] == 0.0
+    model = profile.make_model(profile.core_options(saved))
+    raw = sb3_policy(load_model(run / "model.zip"), model.actions)
+    unmasked = build_product_chain(model, compile_ltl(SPEC), raw, shield="one_step").dtmc
+    assert check(unmasked, [interventions], "builtin")[0] > 0.1

@@ -3,8 +3,10 @@
 :func:`make_actor` gives the ``obs -> actions`` callable of the policy a run's evaluation (or
 the verifier's fresh episodes) names: ``model`` (the run's SB3 model, greedy or sampled),
 ``random`` (:class:`RandomPolicy`, seeded) or one of the environment's reference policies.
-It applies the one shield rule acting needs: in a shield run whose tie-break is ``policy``,
-the venv's shield ranks equally close safe actions by the model's probabilities. Models are
+It applies the shield rules acting needs: in a shield run whose tie-break is ``policy``,
+the venv's shield ranks equally close safe actions by the model's probabilities, and a
+``maskable_ppo`` shield run acts under the shield's mask, as it trained
+(:class:`MaskedModelActor`). Models are
 loaded only through :mod:`ltlsafe.rollout.model_io`.
 """
 
@@ -21,12 +23,14 @@ from ltlsafe.rundir import MODEL, RunDir
 
 __all__ = [
     "Actor",
+    "MaskedModelActor",
     "ModelActor",
     "RandomPolicy",
     "UniformBoxPolicy",
     "attach_policy",
     "load_run_model",
     "make_actor",
+    "masks_actions",
 ]
 
 #: ``obs (N, d) -> actions (N, m)``: what acts in a batched environment.
@@ -93,6 +97,46 @@ class ModelActor:
         return np.asarray(actions)
 
 
+class MaskedModelActor:
+    """A MaskablePPO model's ``obs -> actions`` under the shield's action mask.
+
+    A ``maskable_ppo`` shield run trained on the masked distribution (the shield's safe set,
+    :meth:`~ltlsafe.rollout.vec_env.ConstrainedVecEnv.action_masks`); acting with the same
+    mask evaluates the policy it learned, not its unmasked network (which proposes unsafe
+    actions for the post-shield to replace). Like :class:`ModelActor` it is asked for the
+    copies still running only, and it takes their indices (``rows``) so that only their
+    masks are computed (a simulating shield steps a copy per candidate action).
+
+    Args:
+        model: A MaskablePPO model (``predict(..., action_masks=...)``).
+        deterministic: Greedy actions among the masked ones (else sampled).
+        masks: ``rows -> (N, sum(nvec))`` the current masks of the copies in ``rows``
+            (every copy's when ``None``).
+    """
+
+    rows_independent = True
+    takes_rows = True
+
+    def __init__(
+        self, model: Any, deterministic: bool, masks: Callable[[np.ndarray | None], np.ndarray]
+    ) -> None:
+        self.model = model
+        self.deterministic = bool(deterministic)
+        self.masks = masks
+
+    def __call__(self, obs: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        masks = self.masks(rows)
+        if rows is not None:
+            masks = masks[rows]
+        actions, _ = self.model.predict(obs, deterministic=self.deterministic, action_masks=masks)
+        return np.asarray(actions)
+
+
+def masks_actions(config: TrainConfig) -> bool:
+    """Whether a run's model acts under the shield's mask (``maskable_ppo`` in mode shield)."""
+    return config.algo == "maskable_ppo" and config.mode == "shield"
+
+
 def attach_policy(config: TrainConfig, venv: Any, model: Any) -> None:
     """Let a shield run's shield break ties by ``model``'s action probabilities.
 
@@ -147,4 +191,6 @@ def make_actor(
     if model is None:
         raise ConfigError("make_actor: the model policy needs the loaded model")
     attach_policy(config, venv, model)
+    if masks_actions(config):
+        return MaskedModelActor(model, deterministic, venv.action_masks)
     return ModelActor(model, deterministic)

@@ -36,7 +36,9 @@ def rollout(
 
     Args:
         venv: A :class:`~ltlsafe.rollout.vec_env.ConstrainedVecEnv` with one copy per episode.
-        actor: ``obs (N, d) -> actions (N, m)`` (the observations the learner sees).
+        actor: ``obs (N, d) -> actions (N, m)`` (the observations the learner sees). One
+            with a true ``rows_independent`` is asked for the copies still running only, and
+            one with a true ``takes_rows`` also gets their indices (``rows=``).
         episodes: The number of copies.
         sums: Trajectory columns (``label:<name>`` or an extra) whose per-episode sum is
             returned too (the profile's summary metrics).
@@ -60,6 +62,7 @@ def rollout(
     per_episode["final_verdict"] = np.full(n, float(Verdict.PENDING))
     summed = {column: np.zeros(n) for column in sums}
     by_row = bool(getattr(actor, "rows_independent", False))
+    takes_rows = bool(getattr(actor, "takes_rows", False))
     actions: np.ndarray | None = None
     for _ in range(MAX_EPISODE_STEPS):
         if not active.any():
@@ -70,7 +73,11 @@ def rollout(
         else:
             # Finished copies repeat their last action; their steps are not recorded.
             actions = actions.copy()
-            actions[active] = actor(obs[active])
+            if takes_rows:  # it computes per-copy state (a mask) for these copies only
+                by_rows: Any = actor
+                actions[active] = by_rows(obs[active], rows=np.flatnonzero(active))
+            else:
+                actions[active] = actor(obs[active])
         obs, _, _, _ = venv.step(actions)
         record = venv.record
         idx = np.flatnonzero(active)

@@ -36,6 +36,8 @@ def action_probabilities(policy: Any, obs: np.ndarray) -> list[np.ndarray] | Non
         probs = list(np.moveaxis(joint.probs.detach().cpu().numpy(), 1, 0))
     else:
         parts = getattr(dist, "distribution", None)
+        if parts is None:  # sb3-contrib's masked MultiDiscrete keeps a list of its own
+            parts = getattr(dist, "distributions", None)
         if not isinstance(parts, (list, tuple)):
             parts = [parts] if parts is not None and hasattr(parts, "probs") else None
         if not parts:

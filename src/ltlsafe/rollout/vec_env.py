@@ -226,11 +226,12 @@ class ConstrainedVecEnv(VecEnv):
         if callable(close):
             close()
 
-    def action_masks(self) -> np.ndarray:
+    def action_masks(self, rows: np.ndarray | None = None) -> np.ndarray:
         """``(N, sum(nvec))`` bool: the sub-action values a masking learner may sample now.
 
         In mode ``shield``, the shield's safe actions (:mod:`ltlsafe.safety.action_mask`);
         otherwise every action. sb3-contrib's MaskablePPO reads them before each step.
+        With ``rows``, only those copies' masks are computed (the others allow everything).
         """
         if self.layer.shield is None:
             return np.ones((self.num_envs, int(self.nvec.sum())), dtype=bool)
@@ -238,7 +239,7 @@ class ConstrainedVecEnv(VecEnv):
             from ltlsafe.safety.action_mask import SafeActionMask
 
             self._mask = SafeActionMask(self.layer.shield)
-        return self._mask(self.num_envs)
+        return self._mask(self.num_envs, rows)
 
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
         """Attributes of the copies: the core's attribute, repeated (``render_mode`` is None)."""

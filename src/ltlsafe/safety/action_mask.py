@@ -54,12 +54,17 @@ class SafeActionMask:
         self.nvec = shield.nvec
         self.candidates = joint_actions(self.nvec)
 
-    def __call__(self, num_envs: int) -> np.ndarray:
-        """``(N, sum(nvec))`` bool: the values each sub-action may take now."""
+    def __call__(self, num_envs: int, rows: np.ndarray | None = None) -> np.ndarray:
+        """``(N, sum(nvec))`` bool: the values each sub-action may take now.
+
+        With ``rows``, only those copies are judged (a simulating shield steps a copy per
+        candidate); the others get an all-true mask.
+        """
         n = int(num_envs)
         cand = np.broadcast_to(self.candidates, (n, *self.candidates.shape))
         # The shield's own judgement (its label predictor, or the model shield's allowed set).
-        safe = np.asarray(self.shield.violations(np.ascontiguousarray(cand))) == 0  # (N, K)
+        judged = self.shield.violations(np.ascontiguousarray(cand), rows)
+        safe = np.asarray(judged) == 0  # (N, K)
         parts = []
         for j, k in enumerate(self.nvec):
             # allowed[i, v]: some safe joint action of copy i has sub-action j = v

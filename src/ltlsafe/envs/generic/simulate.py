@@ -24,6 +24,39 @@ from typing import Any
 import gymnasium
 import numpy as np
 
+#: Attributes of Gymnasium's toy-text cores that no step changes: their transition table
+#: (``P``: for FrozenLake 8x8 a dict of 64 × 4 lists, most of a deep copy's work) and map.
+_READ_ONLY_CORE = ("P", "desc")
+#: Attributes of every layer of such a chain that no step changes (a space holds a
+#: generator of its own, which a simulated step never draws from).
+_READ_ONLY_LAYER = ("observation_space", "action_space", "spec", "metadata")
+
+
+def simulation_copy(env: gymnasium.Env[Any, Any]) -> gymnasium.Env[Any, Any]:
+    """``copy.deepcopy(env)``, sharing a toy-text chain's read-only parts with ``env``.
+
+    Only Gymnasium's own toy-text environments are known never to change them in a step
+    (their tables and map, each layer's spaces and spec); any other environment is copied
+    whole.
+    """
+    core = env.unwrapped
+    memo: dict[int, Any] = {}
+    if type(core).__module__.startswith("gymnasium.envs.toy_text"):
+        layers: list[Any] = []
+        layer: Any = env
+        while layer is not None and layer not in layers:
+            layers.append(layer)
+            layer = getattr(layer, "env", None)
+        shared = [getattr(core, name, None) for name in _READ_ONLY_CORE]
+        for layer in layers:
+            own = vars(layer)
+            shared += [own.get(name) for name in (*_READ_ONLY_LAYER, f"_{_READ_ONLY_LAYER[0]}")]
+            shared += [own.get(f"_{name}") for name in _READ_ONLY_LAYER]
+        for value in shared:
+            if value is not None:
+                memo[id(value)] = value
+    return copy.deepcopy(env, memo)
+
 
 def set_generator(env: gymnasium.Env[Any, Any], generator: np.random.Generator) -> None:
     """Give the environment (its unwrapped core) ``generator`` as its random state."""
@@ -108,7 +141,7 @@ class CopySimulator:
 
     def step(self, state: Any, candidate: np.ndarray) -> tuple[Any, Mapping[str, Any], bool, bool]:
         """``(copy after the step, its labels, terminated, truncated)``; ``state`` unchanged."""
-        sim = copy.deepcopy(state)
+        sim = simulation_copy(state)
         set_generator(sim, self.generator())
         action = self.action(candidate)
         obs, _, terminated, truncated, info = sim.step(action)

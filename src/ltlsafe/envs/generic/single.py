@@ -37,7 +37,7 @@ from ltlsafe.envs.generic.hooks import (
     load_target,
     wrapper_specs,
 )
-from ltlsafe.envs.generic.simulate import CopySimulator, set_generator
+from ltlsafe.envs.generic.simulate import CopySimulator, set_generator, simulation_copy
 from ltlsafe.errors import ConfigError, LtlsafeError
 
 #: ``info`` key of the step's labels (set by :class:`Labelled`).
@@ -383,7 +383,7 @@ class Labelled(gymnasium.Wrapper):  # type: ignore[type-arg]
         """
         if self.predictor == "clone":
             return self._simulate_clone(action)
-        sim = copy.deepcopy(self.env)
+        sim = simulation_copy(self.env)
         set_generator(sim, self._fresh_generator())
         obs, _, _, _, info = sim.step(action)
         return self.labeller(obs, action, dict(info), sim.unwrapped)
@@ -436,7 +436,7 @@ class Labelled(gymnasium.Wrapper):  # type: ignore[type-arg]
         return False
 
     def _outcome(self, env: Any, action: Any, seed: int) -> tuple[Any, ...]:
-        sim = copy.deepcopy(env)
+        sim = simulation_copy(env)
         set_generator(sim, np.random.default_rng(seed))
         obs, reward, terminated, _, info = sim.step(action)
         labels = self.labeller(obs, action, dict(info), sim.unwrapped)

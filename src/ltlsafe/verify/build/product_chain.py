@@ -22,6 +22,9 @@ each product state:
    simulated copies (:class:`ModelSimulator`: a deterministic model's one successor, with
    ``cut`` for the time limit's truncation), which is what simulation gives on the
    deterministic environment such a run needs;
+   a ``maskable_ppo`` run's policy proposes from its distribution under the shield's
+   action mask (:class:`MaskedPolicy`: each sub-action's probabilities restricted to the
+   values the mask allows and renormalised, or their argmax), as it acts at run time;
 3. each outcome of the executed action steps the monitor on the outcome's labels; the
    episode's end (a model-terminal state) takes the monitor's final verdict (``truncated``
    when the model reports ``cut``), as the layer does at run time.
@@ -45,7 +48,7 @@ import numpy as np
 from ltlsafe.logic import Verdict
 from ltlsafe.mdp.model import joint_action_index
 from ltlsafe.mdp.product import ProductKeys
-from ltlsafe.safety.action_mask import joint_actions
+from ltlsafe.safety.action_mask import SafeActionMask, joint_actions
 from ltlsafe.safety.constraint import CostMonitor, MonitorLike
 from ltlsafe.safety.lookahead import LookaheadSearch, LookaheadShield
 from ltlsafe.safety.model_shield import ModelShield, ShieldTable
@@ -70,6 +73,19 @@ class LookaheadReplay:
     """The ``shield`` of a ``shield_kind: lookahead`` run: its horizon ``k``."""
 
     horizon: int
+
+
+@dataclass(frozen=True)
+class MaskedPolicy:
+    """A masking learner's proposals: its per-sub-action probabilities under the shield's mask.
+
+    Attributes:
+        probs: ``(B, d)`` observations → per-sub-action probabilities (unmasked).
+        deterministic: The argmax of the masked probabilities (else the masked distribution).
+    """
+
+    probs: Callable[[np.ndarray], Sequence[np.ndarray] | None]
+    deterministic: bool
 
 
 class ModelSimulator:
@@ -139,8 +155,10 @@ class _ProductExplorer:
         tiebreak: TieBreak | None,
         reward_of: Mapping[str, str],
         shield_keys: Callable[[np.ndarray], np.ndarray] | None = None,
+        masked: MaskedPolicy | None = None,
     ) -> None:
         self.model, self.monitor, self.policy = model, monitor, policy
+        self.masked = masked
         self.shield_keys = shield_keys or model.encode
         self.joint = np.asarray(model.actions, dtype=np.int64)
         self.mult, self.lookup = joint_action_index(model.actions)
@@ -198,19 +216,7 @@ class _ProductExplorer:
         probs = self.tiebreak(obs) if self.tiebreak is not None else None
         self.policy_seconds += time.perf_counter() - tq
         rows_probs = None if probs is None else [np.asarray(x)[s_idx] for x in probs]
-        cost_monitor = CostMonitor(self.monitor, len(s_idx))
-        cost_monitor.state = np.asarray(q[s_idx], dtype=np.int32)
-        if isinstance(self.shield, ShieldTable):
-            keys = np.asarray(self.shield_keys(states[s_idx]), dtype=np.int64)
-            source = ModelShield(self.shield, cost_monitor, lambda: keys)
-            source.violated = flag[s_idx].copy()
-            shield = Shield(self.nvec, None, cost_monitor, source=source)
-        elif isinstance(self.shield, LookaheadReplay):
-            shield = Shield(
-                self.nvec, None, cost_monitor, source=self._lookahead(cost_monitor, states[s_idx])
-            )
-        else:
-            shield = Shield(self.nvec, self._predict(states[s_idx]), cost_monitor)
+        shield = self._shield_at(states[s_idx], q[s_idx], flag[s_idx])
         result = shield.filter(self.joint[a_idx], rows_probs)
         executed = self.lookup[result.actions @ self.mult]
         b = len(pi)
@@ -219,6 +225,51 @@ class _ProductExplorer:
         interventions = np.bincount(s_idx, weights=p * result.intervened, minlength=b)
         failures = np.bincount(s_idx, weights=p * result.failed, minlength=b)
         return out, interventions, failures
+
+    def _shield_at(self, states: np.ndarray, q: np.ndarray, flag: np.ndarray) -> Shield:
+        """The run's shield over copies in product states ``(states, q, flag)``."""
+        cost_monitor = CostMonitor(self.monitor, len(states))
+        cost_monitor.state = np.asarray(q, dtype=np.int32)
+        if isinstance(self.shield, ShieldTable):
+            keys = np.asarray(self.shield_keys(states), dtype=np.int64)
+            source = ModelShield(self.shield, cost_monitor, lambda: keys)
+            source.violated = flag.copy()
+            return Shield(self.nvec, None, cost_monitor, source=source)
+        if isinstance(self.shield, LookaheadReplay):
+            return Shield(
+                self.nvec, None, cost_monitor, source=self._lookahead(cost_monitor, states)
+            )
+        return Shield(self.nvec, self._predict(states), cost_monitor)
+
+    def _masked_probs(
+        self, obs: np.ndarray, states: np.ndarray, q: np.ndarray, flag: np.ndarray
+    ) -> np.ndarray:
+        """``(B, A)`` the masking learner's proposal distribution (:class:`MaskedPolicy`)."""
+        assert self.masked is not None
+        mask = SafeActionMask(self._shield_at(states, q, flag))(len(states))
+        tq = time.perf_counter()
+        per = self.masked.probs(obs)
+        self.policy_seconds += time.perf_counter() - tq
+        if per is None or len(per) != len(self.nvec):
+            raise InducedError(
+                "--induced: the masking learner's policy gives no per-sub-action "
+                "probabilities to mask"
+            )
+        out = np.ones((len(states), len(self.joint)))
+        start = 0
+        for j, k in enumerate(self.nvec.tolist()):
+            allowed = mask[:, start : start + k]
+            start += k
+            p = np.asarray(per[j], dtype=np.float64) * allowed
+            sums = p.sum(axis=1, keepdims=True)
+            # Probabilities that underflowed to 0 on every allowed value: uniform over them.
+            p = np.where(
+                sums > 0, p / np.where(sums > 0, sums, 1.0), allowed / allowed.sum(1, keepdims=True)
+            )
+            if self.masked.deterministic:  # the masked argmax (the first of equals)
+                p = np.eye(k)[p.argmax(axis=1)]
+            out *= p[:, self.joint[:, j]]
+        return out
 
     def _lookahead(self, cost_monitor: CostMonitor, rows: np.ndarray) -> LookaheadShield:
         """The run's lookahead source, its copy ``i`` searched from model state ``rows[i]``."""
@@ -243,9 +294,12 @@ class _ProductExplorer:
         if not ids.size:
             return ()
         obs = self._observe(states, q)
-        tq = time.perf_counter()
-        pi = _policy_probs(self.policy, obs, len(self.joint), self.mult, self.lookup)
-        self.policy_seconds += time.perf_counter() - tq
+        if self.masked is not None and self.shield is not None:
+            pi = self._masked_probs(obs, states, q, flag)
+        else:
+            tq = time.perf_counter()
+            pi = _policy_probs(self.policy, obs, len(self.joint), self.mult, self.lookup)
+            self.policy_seconds += time.perf_counter() - tq
         if self.shield is not None:
             pi, interventions, failures = self._shielded(pi, obs, states, q, flag)
             parts.reward("interventions", ids, interventions)
@@ -287,6 +341,7 @@ def build_product_chain(
     rewards: Mapping[str, str] | None = None,
     safety_labels: Sequence[str] = (),
     shield_keys: Callable[[np.ndarray], np.ndarray] | None = None,
+    masked: MaskedPolicy | None = None,
     max_states: int = 5_000_000,
     chunk: int = 4096,
 ) -> InducedDTMC:
@@ -308,6 +363,8 @@ def build_product_chain(
         shield_keys: running model states ``(B, D)`` → the model shield table's model keys;
             default ``model.encode`` (a table of another model, the time-unbounded one of
             ``shield_horizon: unbounded``, passes its own encoding).
+        masked: a masking learner's probabilities (``maskable_ppo`` in a shield run): its
+            proposals come from them under the shield's mask, not from ``policy``.
         max_states: stop with an error beyond this many product states.
         chunk: product states per policy call.
 
@@ -325,6 +382,7 @@ def build_product_chain(
         tiebreak=tiebreak,
         reward_of=reward_of,
         shield_keys=shield_keys,
+        masked=masked,
     )
     init_probs, init_states = model.initial_batch()
     init_states = np.asarray(init_states, dtype=np.int64)
@@ -359,6 +417,7 @@ def build_product_chain(
         "product": True,
         "product_obs": bool(product_obs),
         "shield": _shield_name(shield),
+        "masked": masked is not None and shield is not None,
     }
     states = np.concatenate([m[1] for m in meta])
     return InducedDTMC(dtmc, states, seconds, explorer.policy_seconds, info)

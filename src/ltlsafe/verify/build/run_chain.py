@@ -97,6 +97,16 @@ def run_chain(
         def tiebreak(obs: np.ndarray) -> Any:
             return action_probabilities(sb3.policy, obs)
 
+    masked = None
+    if shield is not None and sb3 is not None and config.get("algo") == "maskable_ppo":
+        # It acts under the shield's mask at run time (rollout.actors.MaskedModelActor).
+        from ltlsafe.rollout.sb3_hooks import action_probabilities
+        from ltlsafe.verify.build.product_chain import MaskedPolicy
+
+        def unmasked(obs: np.ndarray) -> Any:
+            return action_probabilities(sb3.policy, obs)
+
+        masked = MaskedPolicy(unmasked, bool(deterministic))
     result = build_product_chain(
         model,
         monitor,
@@ -107,6 +117,7 @@ def run_chain(
         rewards=profile.rewards,
         safety_labels=profile.safety_labels,
         shield_keys=shield_keys,
+        masked=masked,
     )
     result.info["deterministic"] = bool(deterministic)
     return result
