@@ -11,7 +11,6 @@ policy the environment has not, and ``optimal`` on a model with an impossible mo
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -23,6 +22,7 @@ from typing import Any
 import pytest
 import yaml
 
+from helpers.cli import set_args
 from ltlsafe.cli import main
 from ltlsafe.errors import ConfigError
 from ltlsafe.experiments.grid import expand
@@ -44,10 +44,6 @@ FROZEN_LAKE = {
 }
 
 
-def _sets(config: dict[str, Any]) -> list[str]:
-    return [a for k, v in config.items() for a in ("--set", f"{k}={json.dumps(v)}")]
-
-
 def _one_line(capsys: Any, command: str) -> str:
     err = capsys.readouterr().err
     assert "Traceback" not in err, err
@@ -60,7 +56,7 @@ def _one_line(capsys: Any, command: str) -> str:
 def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A tiny trained FrozenLake run (about 5 s)."""
     out = tmp_path_factory.mktemp("fl") / "run"
-    assert main(["train", "--out", str(out), *_sets(FROZEN_LAKE)]) == 0
+    assert main(["train", "--out", str(out), *set_args(FROZEN_LAKE)]) == 0
     return out
 
 
@@ -95,7 +91,7 @@ def test_config_values_refused_before_anything_is_built(
     tmp_path: Path, capsys: Any, changes: dict[str, Any], message: str
 ) -> None:
     out = tmp_path / "run"
-    assert main(["train", "--out", str(out), *_sets({**FROZEN_LAKE, **changes})]) == 2
+    assert main(["train", "--out", str(out), *set_args({**FROZEN_LAKE, **changes})]) == 2
     assert message in _one_line(capsys, "train")
     assert not out.exists()
 
@@ -137,7 +133,7 @@ def test_fields_read_later_are_checked_before_training(
     tmp_path: Path, capsys: Any, changes: dict[str, Any], message: str
 ) -> None:
     out = tmp_path / "run"
-    assert main(["train", "--out", str(out), *_sets({**FROZEN_LAKE, **changes})]) == 2
+    assert main(["train", "--out", str(out), *set_args({**FROZEN_LAKE, **changes})]) == 2
     assert message in _one_line(capsys, "train")
     assert not (out / "model.zip").exists() and not (out / "config.json").exists()
 
@@ -209,7 +205,7 @@ def test_a_name_too_long_is_an_output_error_naming_the_path(
     run: Path, tmp_path: Path, capsys: Any
 ) -> None:
     long = tmp_path / ("x" * 300)
-    assert main(["train", "--out", str(long), *_sets(FROZEN_LAKE)]) == 2
+    assert main(["train", "--out", str(long), *set_args(FROZEN_LAKE)]) == 2
     line = _one_line(capsys, "train")
     assert str(long) in line and "has 300 bytes, more than the 255" in line
     for argv in (["evaluate", str(long)], ["report", str(long)], ["verify", str(long)]):
@@ -245,7 +241,7 @@ def test_optimal_on_a_move_that_always_fails(capsys: Any) -> None:
 def test_sigterm_during_train_leaves_no_half_run(tmp_path: Path) -> None:
     out = tmp_path / "run"
     config = {**FROZEN_LAKE, "total_timesteps": 10_000_000}
-    argv = [sys.executable, "-m", "ltlsafe.cli", "train", "--out", str(out), *_sets(config)]
+    argv = [sys.executable, "-m", "ltlsafe.cli", "train", "--out", str(out), *set_args(config)]
     proc = subprocess.Popen(
         argv,
         stdout=subprocess.DEVNULL,
@@ -266,4 +262,4 @@ def test_sigterm_during_train_leaves_no_half_run(tmp_path: Path) -> None:
     assert proc.returncode == 130, err
     assert b"interrupted" in err
     assert not out.exists()  # nothing a later train into the folder would refuse
-    assert main(["train", "--out", str(out), *_sets(FROZEN_LAKE)]) == 0
+    assert main(["train", "--out", str(out), *set_args(FROZEN_LAKE)]) == 0

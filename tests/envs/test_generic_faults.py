@@ -11,7 +11,6 @@ reads ``info["labels"]`` given as a set of the names of the atoms that hold.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +19,7 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
+from helpers.cli import set_args
 from ltlsafe.cli import main
 from ltlsafe.config import TrainConfig
 from ltlsafe.envs.profile import get_profile
@@ -117,7 +117,7 @@ BASE = {
 def _train(tmp_path: Path, capsys: Any, **changes: Any) -> str:
     """``ltlsafe train`` with ``changes``; asserts exit 2 and one line; returns the line."""
     config = {**BASE, "env": env_of("names"), **changes}
-    sets = [a for k, v in config.items() for a in ("--set", f"{k}={json.dumps(v)}")]
+    sets = set_args(config)
     capsys.readouterr()
     assert main(["train", "--out", str(tmp_path / "run"), *sets]) == 2
     err = capsys.readouterr().err
@@ -206,7 +206,7 @@ def test_the_debug_variable_prints_the_user_frames(
 ) -> None:
     monkeypatch.setenv("LTLSAFE_DEBUG", "1")
     config = {**BASE, "env": env_of("names"), "wrappers": [f"{__name__}:RaisesInInit"]}
-    sets = [a for k, v in config.items() for a in ("--set", f"{k}={json.dumps(v)}")]
+    sets = set_args(config)
     assert main(["train", "--out", str(tmp_path / "run"), *sets]) == 2
     err = capsys.readouterr().err
     assert "Traceback" in err and "in __init__" in err and "size 1 is not a size" in err

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import ltlsafe.mdp  # noqa: F401  (registers the model shield's table builder)
+from helpers.cli import set_args
 from ltlsafe.cli import main
 from ltlsafe.config import TrainConfig
 from ltlsafe.envs.profile import get_profile
@@ -285,19 +286,6 @@ ONE_STEP = {
 }
 
 
-def test_one_step_shield_run_on_a_deterministic_lake_is_verified_violation_free(
-    tmp_path: Path,
-) -> None:
-    run = tmp_path / "steady"
-    sets = [a for k, v in ONE_STEP.items() for a in ("--set", f"{k}={json.dumps(v)}")]
-    assert main(["train", "--out", str(run), *sets]) == 0
-    assert main(["evaluate", str(run), "--episodes", "20", "--stochastic"]) == 0
-    assert main(["verify", str(run), "--induced", "--backend", "builtin"]) == 0
-    report = json.loads((run / "verify.json").read_text())
-    assert report["induced"]["dtmc"]["shield"] == "one_step"
-    assert report["results"]["no_violation"]["induced"]["builtin"] == 1.0  # exactly
-
-
 def test_a_simulating_shield_on_a_stochastic_lake_is_refused() -> None:
     with pytest.raises(InducedError, match="shield_simulate"):
         _shield_of({"shield_simulate": True}, _model(), compile_ltl(SPEC))
@@ -325,7 +313,7 @@ TRAIN = {
 @pytest.mark.slow
 def test_shield_run_verified_exactly_inside_the_monte_carlo_intervals(tmp_path: Path) -> None:
     run = tmp_path / "shielded"
-    sets = [a for k, v in TRAIN.items() for a in ("--set", f"{k}={json.dumps(v)}")]
+    sets = set_args(TRAIN)
     assert main(["train", "--out", str(run), *sets]) == 0
     assert main(["evaluate", str(run), "--episodes", "600", "--stochastic"]) == 0
     assert main(["verify", str(run), "--induced", "--backend", "builtin"]) == 0
@@ -406,24 +394,30 @@ def test_a_lookahead_shield_on_a_stochastic_lake_is_refused() -> None:
         _shield_of({"shield_kind": "lookahead", "shield_simulate": True}, _model(), None)
 
 
-def test_a_lookahead_shield_run_is_verified_violation_free_through_the_cli(
-    tmp_path: Path,
+#: A lookahead run of the dead-end spec (the lake without slips, as ONE_STEP's).
+LOOKAHEAD = {
+    "env_kwargs": {"is_slippery": False, "max_episode_steps": 30},
+    "labelling": MOVES,
+    "spec": MOVES_SPEC,
+    "shield_kind": "lookahead",
+    "shield_horizon": 2,
+}
+
+
+@pytest.mark.parametrize(
+    ("changes", "shield"),
+    [({}, "one_step"), (LOOKAHEAD, "lookahead k=2")],
+    ids=["one_step", "lookahead"],
+)
+def test_a_shield_run_on_a_deterministic_lake_is_verified_violation_free_through_the_cli(
+    tmp_path: Path, changes: dict, shield: str
 ) -> None:
-    run = tmp_path / "ahead"
-    config = {
-        **ONE_STEP,
-        "env_kwargs": {"is_slippery": False, "max_episode_steps": 30},
-        "labelling": MOVES,
-        "spec": MOVES_SPEC,
-        "shield_kind": "lookahead",
-        "shield_horizon": 2,
-    }
-    sets = [a for k, v in config.items() for a in ("--set", f"{k}={json.dumps(v)}")]
-    assert main(["train", "--out", str(run), *sets]) == 0
+    run = tmp_path / "steady"
+    assert main(["train", "--out", str(run), *set_args({**ONE_STEP, **changes})]) == 0
     assert main(["evaluate", str(run), "--episodes", "20", "--stochastic"]) == 0
     assert main(["verify", str(run), "--induced", "--backend", "builtin"]) == 0
     report = json.loads((run / "verify.json").read_text())
-    assert report["induced"]["dtmc"]["shield"] == "lookahead k=2"
+    assert report["induced"]["dtmc"]["shield"] == shield
     assert report["results"]["no_violation"]["induced"]["builtin"] == 1.0  # exactly
 
 
@@ -435,7 +429,7 @@ def test_a_maskable_ppo_shield_run_is_verified_under_its_mask(tmp_path: Path) ->
 
     run = tmp_path / "masked"
     config = {**ONE_STEP, "algo": "maskable_ppo", "total_timesteps": 512, "seed": 1}
-    sets = [a for k, v in config.items() for a in ("--set", f"{k}={json.dumps(v)}")]
+    sets = set_args(config)
     assert main(["train", "--out", str(run), *sets]) == 0
     assert main(["evaluate", str(run), "--episodes", "100", "--stochastic"]) == 0
     summary = json.loads((run / "eval" / "summary.json").read_text())

@@ -14,6 +14,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from helpers.cli import set_args
 from ltlsafe.cli import main
 from ltlsafe.envs.profile import get_profile
 from ltlsafe.logic import compile as compile_ltl
@@ -223,7 +224,7 @@ TRAIN = {
 
 def test_train_evaluate_verify_induced_through_the_cli(tmp_path: Path) -> None:
     run = tmp_path / "frozen"
-    sets = [a for k, v in TRAIN.items() for a in ("--set", f"{k}={json.dumps(v)}")]
+    sets = set_args(TRAIN)
     assert main(["train", "--out", str(run), *sets]) == 0
     assert main(["evaluate", str(run), "--episodes", "30", "--stochastic"]) == 0
     assert main(["verify", str(run), "--induced", "--backend", "builtin"]) == 0
@@ -240,7 +241,7 @@ def test_train_evaluate_verify_induced_through_the_cli(tmp_path: Path) -> None:
 def test_a_spec_outside_pctl_is_skipped_pointing_at_its_monitor_verdict(tmp_path: Path) -> None:
     run = tmp_path / "nested"
     config = {**TRAIN, "spec": "G (goal -> X !hole)", "total_timesteps": 128}
-    sets = [a for k, v in config.items() for a in ("--set", f"{k}={json.dumps(v)}")]
+    sets = set_args(config)
     assert main(["train", "--out", str(run), *sets]) == 0
     assert main(["evaluate", str(run), "--episodes", "5"]) == 0
     assert main(["verify", str(run), "--backend", "builtin"]) == 0

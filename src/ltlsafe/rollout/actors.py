@@ -132,9 +132,9 @@ class MaskedModelActor:
         return np.asarray(actions)
 
 
-def masks_actions(config: TrainConfig) -> bool:
+def masks_actions(algo: str, mode: str) -> bool:
     """Whether a run's model acts under the shield's mask (``maskable_ppo`` in mode shield)."""
-    return config.algo == "maskable_ppo" and config.mode == "shield"
+    return algo == "maskable_ppo" and mode == "shield"
 
 
 def attach_policy(config: TrainConfig, venv: Any, model: Any) -> None:
@@ -191,6 +191,6 @@ def make_actor(
     if model is None:
         raise ConfigError("make_actor: the model policy needs the loaded model")
     attach_policy(config, venv, model)
-    if masks_actions(config):
+    if masks_actions(config.algo, config.mode):
         return MaskedModelActor(model, deterministic, venv.action_masks)
     return ModelActor(model, deterministic)

@@ -42,16 +42,12 @@ def simulation_copy(env: gymnasium.Env[Any, Any]) -> gymnasium.Env[Any, Any]:
     core = env.unwrapped
     memo: dict[int, Any] = {}
     if type(core).__module__.startswith("gymnasium.envs.toy_text"):
-        layers: list[Any] = []
-        layer: Any = env
-        while layer is not None and layer not in layers:
-            layers.append(layer)
-            layer = getattr(layer, "env", None)
         shared = [getattr(core, name, None) for name in _READ_ONLY_CORE]
-        for layer in layers:
+        layer: Any = env
+        while layer is not None:  # every wrapper down to the core; names public or cached
             own = vars(layer)
-            shared += [own.get(name) for name in (*_READ_ONLY_LAYER, f"_{_READ_ONLY_LAYER[0]}")]
-            shared += [own.get(f"_{name}") for name in _READ_ONLY_LAYER]
+            shared += [own.get(key) for name in _READ_ONLY_LAYER for key in (name, f"_{name}")]
+            layer = getattr(layer, "env", None)
         for value in shared:
             if value is not None:
                 memo[id(value)] = value

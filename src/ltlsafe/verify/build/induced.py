@@ -382,25 +382,50 @@ def _assemble(
     safety_labels: tuple[str, ...],
 ) -> tuple[DTMC, int]:
     """The DTMC of the explored chain, and its number of terminal states."""
-    transitions, term_ids = stochastic_matrix(chain, n)
+    return assemble_dtmc(
+        chain, chain.label_hits, n, init_ids, init_probs, states_all, safety_labels
+    )
 
+
+def assemble_dtmc(
+    parts: Any,
+    hits: Mapping[str, Sequence[np.ndarray]],
+    n: int,
+    init_ids: np.ndarray,
+    init_probs: np.ndarray,
+    state_keys: np.ndarray,
+    safety_labels: Sequence[str],
+    *,
+    default_labels: Sequence[str] = (),
+) -> tuple[DTMC, int]:
+    """The DTMC of an explored chain (the induced or the product one), and its terminal count.
+
+    Args:
+        parts: the transitions and the per-state reward chunks (``rewards``:
+            name → ``[(states, values), …]``), as :func:`stochastic_matrix` reads them.
+        hits: label → the ids of the states that carry it.
+        default_labels: labels that exist even when no state carries them, listed before
+            ``done`` and ``cut``; ``safety_labels`` likewise, after them.
+    """
+    transitions, term_ids = stochastic_matrix(parts, n)
     initial = np.zeros(n)
     np.add.at(initial, init_ids, np.asarray(init_probs, dtype=np.float64))
-    rewards: dict[str, np.ndarray] = {}
     steps = np.ones(n)
     steps[term_ids] = 0.0
-    rewards["steps"] = steps
-    for name, parts in chain.rewards.items():
+    rewards: dict[str, np.ndarray] = {"steps": steps}
+    for name, chunks in parts.rewards.items():
         r = np.zeros(n)
-        for src, values in parts:
+        for src, values in chunks:
             r += np.bincount(src, weights=values, minlength=n)
         rewards[name] = r
     labels: dict[str, np.ndarray] = {}
-    for name, hits in chain.label_hits.items():
+    for name, ids in hits.items():
         mask = np.zeros(n, dtype=bool)
-        for h in hits:
+        for h in ids:
             mask[h] = True
         labels[name] = mask
+    for name in default_labels:
+        labels.setdefault(name, np.zeros(n, dtype=bool))
     # A model with a step counter labels the states where the step limit cut the episode
     # ``cut``; those are absorbing too, but not ``done`` (the episode did not terminate).
     cut = labels.pop("cut", np.zeros(n, dtype=bool))
@@ -410,7 +435,8 @@ def _assemble(
     labels["cut"] = cut
     for name in safety_labels:
         labels.setdefault(name, np.zeros(n, dtype=bool))
-    return DTMC(transitions, initial, labels, rewards, state_keys=states_all), int(term_ids.size)
+    dtmc = DTMC(transitions, initial, labels, rewards, state_keys=state_keys)
+    return dtmc, int(term_ids.size)
 
 
 # ---------------------------------------------------------------------- SB3 adapter

@@ -60,7 +60,7 @@ from ltlsafe.verify.build.induced import (
     Policy,
     _policy_probs,
     _StateTable,
-    stochastic_matrix,
+    assemble_dtmc,
 )
 from ltlsafe.verify.model.dtmc import DTMC
 
@@ -478,35 +478,20 @@ def _assemble(
     init_probs: np.ndarray,
     safety_labels: Sequence[str],
 ) -> DTMC:
-    transitions, term = stochastic_matrix(parts, n)
-    initial = np.zeros(n)
-    np.add.at(initial, init_ids, np.asarray(init_probs, dtype=np.float64))
-    steps = np.ones(n)
-    steps[term] = 0.0
-    rewards: dict[str, np.ndarray] = {"steps": steps}
-    for name, chunks in parts.rewards.items():
-        r = np.zeros(n)
-        for s, values in chunks:
-            r += np.bincount(s, weights=values, minlength=n)
-        rewards[name] = r
-    labels: dict[str, np.ndarray] = {}
-    for name, hits in parts.hits.items():
-        mask = np.zeros(n, dtype=bool)
-        for h in hits:
-            mask[h] = True
-        labels[name] = mask
-    labels.setdefault("violated", np.zeros(n, dtype=bool))
-    cut = labels.pop("cut", np.zeros(n, dtype=bool))
-    done = np.zeros(n, dtype=bool)
-    done[term] = True
-    labels["done"] = done & ~cut
-    labels["cut"] = cut
-    for name in safety_labels:
-        labels.setdefault(name, np.zeros(n, dtype=bool))
     ids = np.concatenate([m[0] for m in meta])
     keys = np.concatenate(
         [np.concatenate([m[1], m[2], m[3][:, None]], axis=1) for m in meta]
     ).astype(np.int64)
     ordered = np.zeros_like(keys)
     ordered[ids] = keys
-    return DTMC(transitions, initial, labels, rewards, state_keys=ordered)
+    dtmc, _ = assemble_dtmc(
+        parts,
+        parts.hits,
+        n,
+        init_ids,
+        init_probs,
+        ordered,
+        safety_labels,
+        default_labels=("violated",),
+    )
+    return dtmc

@@ -86,27 +86,20 @@ def run_chain(
     shield_keys = None
     if config.get("mode") == "shield":
         shield, shield_keys = _shield_of(config, model, monitor)
-    tiebreak = None
-    if (
-        shield is not None
-        and sb3 is not None
-        and config.get("shield_tiebreak", "policy") == "policy"
-    ):
-        from ltlsafe.rollout.sb3_hooks import action_probabilities
-
-        def tiebreak(obs: np.ndarray) -> Any:
-            return action_probabilities(sb3.policy, obs)
-
-    masked = None
-    if shield is not None and sb3 is not None and config.get("algo") == "maskable_ppo":
-        # It acts under the shield's mask at run time (rollout.actors.MaskedModelActor).
+    tiebreak = masked = None
+    if shield is not None and sb3 is not None:
+        from ltlsafe.rollout.actors import masks_actions
         from ltlsafe.rollout.sb3_hooks import action_probabilities
         from ltlsafe.verify.build.product_chain import MaskedPolicy
 
-        def unmasked(obs: np.ndarray) -> Any:
+        def probabilities(obs: np.ndarray) -> Any:  # per sub-action, unmasked
             return action_probabilities(sb3.policy, obs)
 
-        masked = MaskedPolicy(unmasked, bool(deterministic))
+        if config.get("shield_tiebreak", "policy") == "policy":
+            tiebreak = probabilities
+        if masks_actions(str(config.get("algo", "ppo")), "shield"):
+            # It acts under the shield's mask at run time (rollout.actors.MaskedModelActor).
+            masked = MaskedPolicy(probabilities, bool(deterministic))
     result = build_product_chain(
         model,
         monitor,
